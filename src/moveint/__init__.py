@@ -1,0 +1,3 @@
+"""moveint: reactive human-robot interaction policies from demonstrations (MoVEInt and baselines)."""
+
+__version__ = "0.1.0"

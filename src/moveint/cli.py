@@ -1,0 +1,199 @@
+"""The ``moveint`` command: a thin layer over the Python API."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from moveint.errors import MoveintError
+
+
+def _data_list(args: argparse.Namespace) -> None:
+    from moveint.datasets import registry
+
+    print(f"{'name':<18}{'present':<9}description")
+    for name in registry.names():
+        spec = registry.get_spec(name)
+        where = "embedded" if spec.generated else (
+            str(registry.find_file(name, args.data_dir) or "no"))
+        print(f"{name:<18}{'yes' if registry.is_present(name, args.data_dir) else 'no':<9}"
+              f"{spec.info.description}\n{'':<18}{'':<9}file: {where}")
+
+
+def _data_info(args: argparse.Namespace) -> None:
+    from moveint.datasets import load
+
+    first = None
+    for split in ("train", "test"):
+        ds = load(args.name, split, args.data_dir)
+        info = first = ds.info
+        lengths = [t.length for t in ds]
+        print(f"[{split}] {len(ds)} trajectories, {ds.num_windows()} windows, "
+              f"{min(lengths)}-{max(lengths)} frames (median {int(sorted(lengths)[len(lengths)//2])})")
+        print(f"  {'action':<20}{'trajectories':>13}{'windows':>9}{'frames':>12}")
+        for a, row in ds.per_action().items():
+            print(f"  {a} {info.action_names[a]:<18}{row['trajectories']:>13}{row['windows']:>9}"
+                  f"{row['min_len']:>7}-{row['max_len']:<4}")
+    assert first is not None
+    info = first
+    print(f"name: {info.name} - {info.description}")
+    print(f"file: {info.file}  source: {info.source}")
+    print(f"rate: {info.sample_rate:g} Hz (recorded at {info.source_rate:g} Hz); window w = "
+          f"{info.window}: input = {info.window} human frames, target = the next {info.window} "
+          "robot frames")
+    print(f"input: {info.input_dim} = {info.window} x {len(info.human_layout)} human features "
+          f"[{info.human_units}]: {', '.join(info.human_layout)}")
+    print(f"target: {info.target_dim} = {info.window} x {len(info.robot_layout)} robot features "
+          f"[{info.robot_units}]: {', '.join(info.robot_layout)}")
+    print(f"Table II measure: window viewed as ({info.window}, {info.error_groups}, "
+          f"{info.error_coords}), sum over coords, mean over groups and frames; unit "
+          f"{info.error_unit}")
+
+
+def _data_download(args: argparse.Namespace) -> None:
+    from moveint.datasets import registry
+    from moveint.datasets.download import download_file, is_present
+
+    spec = registry.get_spec(args.name)
+    if spec.generated:
+        print(f"'{args.name}' is generated in memory; nothing to download")
+        return
+    info = spec.info
+    dest = registry.download_dir(args.data_dir) / info.file
+    if is_present(dest, info.sha256) and not args.force:
+        print(f"{args.name}: already present at {dest}")
+        return
+    url = args.url or info.url
+    print(f"{args.name}: downloading {url}\n  -> {dest}\n  licence/source: {info.source}")
+    result = download_file(url, dest, info.sha256, name=args.name)
+    note = "verified" if info.sha256 else "(no published checksum to verify against)"
+    print(f"{args.name}: {result.nbytes} bytes, sha256 {result.sha256} {note}")
+
+
+def _train_config(args: argparse.Namespace):  # noqa: ANN202
+    from moveint.training import TrainConfig
+
+    cfg = TrainConfig(epochs=args.epochs, seed=args.seed, device=args.device)
+    if args.patience is not None:
+        cfg.patience = args.patience
+    if args.lr is not None:
+        cfg.lr = args.lr
+    return cfg
+
+
+def _train(args: argparse.Namespace) -> None:
+    from moveint.evaluation.evaluate import evaluate, format_table
+    from moveint.training import train
+
+    if args.resume:
+        run = train(args.dataset or _saved_dataset(args.resume), args.resume, resume=True,
+                    data_dir=args.data_dir)
+    else:
+        if not args.dataset or not args.out:
+            raise SystemExit("moveint train: --dataset and --out are required (or --resume RUN)")
+        run = train(args.dataset, args.out, config=_train_config(args), data_dir=args.data_dir)
+    print(f"run directory: {run}")
+    if not args.no_eval:
+        print(format_table(evaluate(run, "test", args.data_dir)))
+
+
+def _saved_dataset(run: str) -> str:
+    from moveint.training import checkpoint as ck
+
+    return ck.load_json(Path(run) / ck.CONFIG)["dataset"]
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from moveint.evaluation.evaluate import evaluate, format_table
+
+    for run in args.run_dirs:
+        result = evaluate(run, args.split, args.data_dir, dataset=args.dataset)
+        print(format_table(result))
+        print(f"saved {Path(run) / ('eval_' + args.split)}.json / .csv")
+
+
+def _reproduce(args: argparse.Namespace) -> None:
+    from moveint.evaluation.reproduce import format_summary, reproduce
+    from moveint.training import TrainConfig
+
+    epochs = args.epochs if args.epochs is not None else (100 if args.dataset == "synthetic"
+                                                          else 400)
+    cfg = TrainConfig(epochs=epochs, device=args.device)
+    print(f"reproduce {args.dataset}: seeds {args.seeds}, {epochs} epochs, runs in "
+          f"{Path(args.out) / args.dataset}")
+    results, rows = reproduce(args.dataset, args.seeds, args.out, cfg, args.data_dir, args.jobs)
+    print(format_summary(args.dataset, results[0].unit, args.seeds, rows))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="moveint", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    data_dir = argparse.ArgumentParser(add_help=False)
+    data_dir.add_argument("--data-dir", default=None,
+                          help="directory holding the upstream files (else $MOVEINT_DATA_DIR, "
+                               "else the user cache)")
+
+    data = sub.add_parser("data", help="list, inspect and download datasets")
+    dsub = data.add_subparsers(dest="data_command", required=True)
+    dsub.add_parser("list", parents=[data_dir], help="datasets and whether they are present"
+                    ).set_defaults(func=_data_list)
+    info = dsub.add_parser("info", parents=[data_dir], help="splits, counts, rate, layout")
+    info.add_argument("name")
+    info.set_defaults(func=_data_info)
+    dl = dsub.add_parser("download", parents=[data_dir], help="fetch an upstream file")
+    dl.add_argument("name")
+    dl.add_argument("--url", default=None, help="override the upstream URL (mirror)")
+    dl.add_argument("--force", action="store_true", help="download even if present")
+    dl.set_defaults(func=_data_download)
+
+    tr = sub.add_parser("train", parents=[data_dir], help="train MoVEInt on a dataset")
+    tr.add_argument("--dataset")
+    tr.add_argument("--out", help="new run directory")
+    tr.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
+    tr.add_argument("--epochs", type=int, default=400)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--lr", type=float, default=None)
+    tr.add_argument("--patience", type=int, default=None,
+                    help="early stopping: epochs without validation improvement")
+    tr.add_argument("--device", default="cpu")
+    tr.add_argument("--no-eval", action="store_true", help="skip the test evaluation at the end")
+    tr.set_defaults(func=_train)
+
+    ev = sub.add_parser("evaluate", parents=[data_dir], help="Table II measure of run(s)")
+    ev.add_argument("run_dirs", nargs="+")
+    ev.add_argument("--split", default="test", choices=["train", "test"])
+    ev.add_argument("--dataset", default=None, help="check the run against this dataset")
+    ev.set_defaults(func=_evaluate)
+
+    rp = sub.add_parser("reproduce", parents=[data_dir],
+                        help="train + evaluate seeds, summarise beside the paper")
+    rp.add_argument("--dataset", default="synthetic")
+    rp.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    rp.add_argument("--epochs", type=int, default=None,
+                    help="default 400 (paper); 100 for synthetic")
+    rp.add_argument("--out", default="runs", help="root of the run directories")
+    rp.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                    help="seeds trained in parallel (one CPU thread each)")
+    rp.add_argument("--device", default="cpu")
+    rp.set_defaults(func=_reproduce)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except MoveintError as exc:
+        print(f"moveint: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("moveint: interrupted; a training run resumes with `moveint train --resume RUN_DIR`",
+              file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,228 @@
+"""Datasets by name: one registry, one entry point (``load``), data-directory resolution."""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import platformdirs
+
+from moveint.datasets import formats
+from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory
+from moveint.datasets.retarget import PEPPER_JOINTS
+from moveint.datasets.safe_npz import load_npz
+from moveint.errors import DataError, DataNotFoundError
+
+UPSTREAM = "https://raw.githubusercontent.com/souljaboy764/phd_utils/b6a72a3/data_preproc"
+SPLITS = ("train", "test")
+FOUR_ACTIONS = ("wave", "handshake", "rocket", "parachute")
+
+
+def _arm(prefix: str, joints: tuple[str, ...]) -> tuple[str, ...]:
+    pos = [f"{prefix}.{j}.{c}" for j in joints for c in "xyz"]
+    return tuple(pos + [f"{prefix}.{j}.v{c}" for j in joints for c in "xyz"])
+
+
+ARM = ("shoulder", "elbow", "wrist")
+HUMAN = _arm("human", ARM)
+PARTNER = _arm("partner", ARM)
+YUMI = tuple(f"yumi.joint_{i}_r" for i in range(1, 8))
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    info: DatasetInfo
+    reader: Callable[[Path, dict[str, np.ndarray], str], list[Trajectory]]
+    generated: bool = False  # True: made in memory (synthetic), no file
+
+
+def _cartesian(**kw) -> dict:
+    return dict(robot_units="m (pos), m/frame (vel)", error_groups=6, error_coords=3,
+                error_scale=100.0, error_unit="x100 (paper's 'cm')", robot_is_cartesian=True,
+                **kw)
+
+
+def _joints(n: int, **kw) -> dict:
+    return dict(robot_units="rad", error_groups=n, error_coords=1, error_scale=1.0,
+                error_unit="rad^2", **kw)
+
+
+_COMMON = dict(human_units="m (pos), m/frame (vel)")
+_NUISI = dict(file="nuisi/traj_data.npz", url=f"{UPSTREAM}/nuisi/traj_data.npz",
+              sha256="ffc98d4b7006a02fc65791573d8a684cf0e80fa95032bfdd525dfdbf26a3a19b",
+              source="NuiSI (AGPL-3.0), preprocessed by souljaboy764/phd_utils@b6a72a3 (GPL-3.0)",
+              action_names=FOUR_ACTIONS, sample_rate=30.0, source_rate=30.0, human_layout=HUMAN)
+_BP = dict(file="buetepage/traj_data.npz", url=f"{UPSTREAM}/buetepage/traj_data.npz",
+           source="Bütepage et al. 2020 HHI, preprocessed by souljaboy764/phd_utils@b6a72a3",
+           action_names=FOUR_ACTIONS, sample_rate=20.0, source_rate=100.0, human_layout=HUMAN)
+
+
+def _nuisi_reader(robot, factor=None, ranges=None):
+    def read(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
+        r = None if ranges is None else ranges[split]
+        return formats.nuisi_like(path, arrays, split, robot, factor, r)
+    return read
+
+
+def _synthetic_reader(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
+    return formats.nuisi_like(path, arrays, split, formats.partner_cartesian)
+
+
+_SPECS: list[DatasetSpec] = [
+    DatasetSpec(DatasetInfo(name="nuisi-hhi", description="NuiSI human-human, 30 Hz; generate "
+                            "person 2's arm (Cartesian)", robot_layout=PARTNER,
+                            **_COMMON, **_NUISI, **_cartesian()),
+                _nuisi_reader(formats.partner_cartesian)),
+    DatasetSpec(DatasetInfo(name="nuisi-pepper", description="NuiSI HRI-Pepper: person 2 "
+                            "retargeted to Pepper's right arm (4 angles), 30 Hz",
+                            robot_layout=PEPPER_JOINTS, **_COMMON, **_NUISI, **_joints(4)),
+                _nuisi_reader(formats.partner_pepper)),
+    DatasetSpec(DatasetInfo(name="buetepage-yumi", description="Bütepage et al. HRI with an ABB "
+                            "YuMi (7 right-arm angles), 100 -> 20 Hz",
+                            action_names=FOUR_ACTIONS, sample_rate=20.0, source_rate=100.0,
+                            human_layout=HUMAN, robot_layout=YUMI,
+                            file="buetepage_hr/traj_data.npz",
+                            url=f"{UPSTREAM}/buetepage_hr/traj_data.npz",
+                            sha256="08adeecdcae6ea83b141f4c1bd2c00bf980457d0688581e67611e70839fe2c80",
+                            source="Bütepage et al. 2020 HRI-Yumi, preprocessed by "
+                            "souljaboy764/phd_utils@b6a72a3 (GPL-3.0)", **_COMMON, **_joints(7)),
+                formats.buetepage_yumi),
+    DatasetSpec(DatasetInfo(name="buetepage-hhi", description="Bütepage et al. human-human, "
+                            "100 -> 20 Hz; generate person 2's arm (Cartesian)",
+                            robot_layout=PARTNER, **_COMMON, **_BP, **_cartesian()),
+                _nuisi_reader(formats.partner_cartesian, 0.2, formats.RANGES["buetepage"])),
+    DatasetSpec(DatasetInfo(name="buetepage-pepper", description="Bütepage et al. HRI-Pepper: "
+                            "person 2 retargeted to Pepper (4 angles), 100 -> 20 Hz",
+                            robot_layout=PEPPER_JOINTS, **_COMMON, **_BP, **_joints(4)),
+                _nuisi_reader(formats.partner_pepper, 0.2, formats.RANGES["buetepage"])),
+    DatasetSpec(DatasetInfo(name="handover-hhi", description="Kshirsagar et al. human-human "
+                            "handovers (bimanual + unimanual), giver = robot, 120 -> 30 Hz",
+                            action_names=("bimanual", "unimanual"), sample_rate=30.0,
+                            source_rate=120.0,
+                            human_layout=_arm("receiver", formats.HANDOVER_USED),
+                            robot_layout=_arm("giver", formats.HANDOVER_USED),
+                            file="alap/traj_data.npz", url=f"{UPSTREAM}/alap/traj_data.npz",
+                            source="Kshirsagar et al. 2023 handovers, preprocessed by "
+                            "souljaboy764/phd_utils@b6a72a3",
+                            **_COMMON, **{**_cartesian(), "error_groups": 12}),
+                formats.handovers),
+]
+
+
+def _synthetic_info() -> DatasetInfo:
+    from moveint.datasets import synthetic
+
+    return DatasetInfo(name="synthetic", description="generated two-arm interactions in the "
+                       "NuiSI layout (embedded, no download); person 1 leads, person 2 reacts",
+                       action_names=tuple(synthetic.ACTION_NAMES),
+                       sample_rate=synthetic.SAMPLE_RATE, source_rate=synthetic.SAMPLE_RATE,
+                       human_layout=HUMAN, robot_layout=PARTNER, source="moveint.datasets."
+                       "synthetic.generate(seed=0)", **_COMMON, **_cartesian())
+
+
+REGISTRY: dict[str, DatasetSpec] = {s.info.name: s for s in _SPECS}
+
+
+def names() -> list[str]:
+    """All registered dataset names."""
+    return [*REGISTRY, "synthetic"]
+
+
+def get_spec(name: str) -> DatasetSpec:
+    if name == "synthetic":
+        return DatasetSpec(_synthetic_info(), _synthetic_reader, generated=True)
+    if name not in REGISTRY:
+        close = difflib.get_close_matches(name, names(), n=1, cutoff=0.3)
+        hint = f" Did you mean '{close[0]}'?" if close else ""
+        raise DataError(f"unknown dataset '{name}'.{hint} Known: {', '.join(names())}")
+    return REGISTRY[name]
+
+
+def info(name: str) -> DatasetInfo:
+    """The ``DatasetInfo`` of a registered dataset."""
+    return get_spec(name).info
+
+
+def search_dirs(data_dir: str | os.PathLike | None = None) -> list[Path]:
+    """Where data files are looked for, in order: ``data_dir``, ``$MOVEINT_DATA_DIR``, cache."""
+    dirs = []
+    if data_dir is not None:
+        dirs.append(Path(data_dir))
+    if os.environ.get("MOVEINT_DATA_DIR"):
+        dirs.append(Path(os.environ["MOVEINT_DATA_DIR"]))
+    dirs.append(Path(platformdirs.user_cache_dir("moveint")) / "data")
+    return dirs
+
+
+def download_dir(data_dir: str | os.PathLike | None = None) -> Path:
+    """Where ``moveint data download`` stores files: the first of ``search_dirs``."""
+    return search_dirs(data_dir)[0]
+
+
+def find_file(name: str, data_dir: str | os.PathLike | None = None) -> Path | None:
+    spec = get_spec(name)
+    if spec.generated or spec.info.file is None:
+        return None
+    for d in search_dirs(data_dir):
+        if (d / spec.info.file).is_file():
+            return d / spec.info.file
+    return None
+
+
+def is_present(name: str, data_dir: str | os.PathLike | None = None) -> bool:
+    return get_spec(name).generated or find_file(name, data_dir) is not None
+
+
+def _missing(name: str, data_dir: str | os.PathLike | None) -> DataNotFoundError:
+    spec = get_spec(name)
+    looked = "\n".join(f"  {d / spec.info.file}" for d in search_dirs(data_dir))
+    return DataNotFoundError(
+        f"dataset '{name}': file '{spec.info.file}' not found. Looked in:\n{looked}\n"
+        f"Fix: `moveint data download {name}` (stores it in {download_dir(data_dir)}), or "
+        "pass --data-dir / set MOVEINT_DATA_DIR to a directory that holds it.")
+
+
+@functools.lru_cache(maxsize=16)
+def _read_file(path: str, mtime: float) -> dict[str, np.ndarray]:
+    return load_npz(path)
+
+
+@functools.lru_cache(maxsize=4)
+def _synthetic_arrays(seed: int) -> dict[str, np.ndarray]:
+    from moveint.datasets import synthetic
+
+    return synthetic.generate(seed=seed)
+
+
+def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = None
+         ) -> InteractionDataset:
+    """Load one split (``"train"`` or ``"test"``) of a registered dataset.
+
+    >>> ds = load("nuisi-pepper", "train")            # doctest: +SKIP
+    >>> x, y = ds.samples(0)  # (K, 90) human windows, (K, 20) next robot windows
+    """
+    spec = get_spec(name)
+    if split not in SPLITS:
+        raise DataError(f"unknown split '{split}' for '{name}'; use one of {SPLITS} (the "
+                        "validation split is carved from 'train' by split_validation)")
+    if spec.generated:
+        path, arrays = Path("<synthetic seed=0>"), _synthetic_arrays(0)
+    else:
+        found = find_file(name, data_dir)
+        if found is None:
+            raise _missing(name, data_dir)
+        path, arrays = found, _read_file(str(found), found.stat().st_mtime)
+    trajectories = spec.reader(path, arrays, split)
+    if not trajectories:
+        raise DataError(f"{path}: split '{split}' holds no trajectory")
+    n_actions = len(spec.info.action_names)
+    bad = [t.index for t in trajectories if not 0 <= t.action < n_actions]
+    if bad:
+        raise DataError(f"{path}: trajectories {bad[:5]} have action ids outside 0..{n_actions-1}")
+    info_ = replace(spec.info, file=str(path)) if not spec.generated else spec.info
+    return InteractionDataset(info_, split, trajectories)

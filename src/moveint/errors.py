@@ -1,0 +1,27 @@
+"""Exceptions with messages meant for users: each names the file or value and the fix."""
+
+from __future__ import annotations
+
+
+class MoveintError(Exception):
+    """Base class of every error moveint raises on purpose."""
+
+
+class DataError(MoveintError, ValueError):
+    """A data file or array is missing, malformed, or unsafe."""
+
+
+class DataNotFoundError(DataError, FileNotFoundError):
+    """A dataset file is not present in any of the searched directories."""
+
+
+class UnsafeFileError(DataError):
+    """A file would need to execute code (or build non-array objects) to be loaded."""
+
+
+class DownloadError(MoveintError, OSError):
+    """A download failed or its checksum did not match."""
+
+
+class CheckpointError(MoveintError, ValueError):
+    """A checkpoint or run directory is missing, malformed, or belongs to another dataset."""

@@ -1,0 +1,5 @@
+"""Training loops and run directories."""
+
+from moveint.training.trainer import TrainConfig, train
+
+__all__ = ["TrainConfig", "train"]

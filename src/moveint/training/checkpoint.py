@@ -1,0 +1,85 @@
+"""Run directories: safetensors weights + JSON config (+ resume state), all written atomically.
+
+Layout of a run directory::
+
+    config.json          method, dataset, model and training configs, data file, versions
+    model.safetensors    weights selected on the validation split (used by evaluate / runtime)
+    last.safetensors     weights after the last finished epoch
+    state.pt             optimizer state, epoch, best validation score (for --resume)
+    history.jsonl        one line of loss terms and validation error per epoch
+    tb/                  TensorBoard event files
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+from safetensors.torch import load_file, save_file
+
+from moveint.errors import CheckpointError
+
+CONFIG = "config.json"
+BEST = "model.safetensors"
+LAST = "last.safetensors"
+STATE = "state.pt"
+HISTORY = "history.jsonl"
+
+
+def _atomic(path: Path, write) -> None:  # noqa: ANN001 - write(tmp_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_json(path: Path, obj: Any) -> None:
+    def write(tmp: str) -> None:
+        Path(tmp).write_text(json.dumps(obj, indent=2, sort_keys=False) + "\n")
+    _atomic(Path(path), write)
+
+
+def load_json(path: Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: not found; is {path.parent} a moveint run directory "
+                              "(made by `moveint train` or `moveint import-checkpoint`)?")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise CheckpointError(f"{path}: not valid JSON ({exc})") from exc
+
+
+def save_weights(path: Path, state: dict[str, torch.Tensor], meta: dict[str, str] | None = None
+                 ) -> None:
+    tensors = {k: v.detach().cpu().contiguous() for k, v in state.items()}
+    _atomic(Path(path), lambda tmp: save_file(tensors, tmp, metadata=meta))
+
+
+def load_weights(path: Path) -> dict[str, torch.Tensor]:
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: weights not found; the run may not have finished an "
+                              "epoch yet (resume it with `moveint train --resume RUN_DIR`)")
+    return load_file(str(path))
+
+
+def save_state(path: Path, state: dict[str, Any]) -> None:
+    _atomic(Path(path), lambda tmp: torch.save(state, tmp))
+
+
+def load_state(path: Path) -> dict[str, Any]:
+    # weights_only: the resume state holds only tensors, numbers, strings, lists and dicts.
+    return torch.load(path, map_location="cpu", weights_only=True)

@@ -1,0 +1,212 @@
+"""Training MoVEInt: one whole trajectory per optimizer step, validation-based model selection.
+
+The validation split is carved out of the training trajectories (per action, fixed seed); the
+test split is never loaded here. Every epoch ends with an atomic checkpoint, so a killed run
+resumes (``resume=True``) and ends with the same weights as an uninterrupted one: the shuffle
+order and Monte-Carlo noise of epoch ``e`` depend only on ``(seed, e)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import platform
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import moveint
+from moveint.datasets import InteractionDataset, load, split_validation
+from moveint.errors import CheckpointError
+from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.models.moveint import MoVEInt, MoVEIntConfig
+from moveint.training import checkpoint as ck
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation settings (PROTOCOL.md §5 defaults) and model selection."""
+
+    epochs: int = 400
+    lr: float = 5e-4
+    weight_decay: float = 0.01  # AdamW default
+    seed: int = 0
+    val_fraction: float = 0.15  # per action, of the training trajectories
+    val_seed: int = 0  # fixed: every run and method validates on the same trajectories
+    patience: int | None = None  # early stop after this many epochs without improvement
+    device: str = "cpu"
+    num_threads: int = 1  # tiny matrices: one thread is fastest and leaves a core for a 2nd run
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        return cls(**{k: v for k, v in d.items() if k in {f.name for f in dataclasses.fields(cls)}})
+
+
+def epoch_seed(seed: int, epoch: int, stream: int) -> int:
+    return int(np.random.SeedSequence([seed, epoch, stream]).generate_state(1, np.uint64)[0] >> 1)
+
+
+def to_tensors(ds: InteractionDataset, device: str = "cpu"
+               ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    out = []
+    for i in range(len(ds)):
+        x, y = ds.samples(i)
+        out.append((torch.as_tensor(x, dtype=torch.float32, device=device),
+                    torch.as_tensor(y, dtype=torch.float32, device=device)))
+    return out
+
+
+def validation_error(model: MoVEInt, ds: InteractionDataset,
+                     data: list[tuple[torch.Tensor, torch.Tensor]]) -> float:
+    """Table II measure on ``ds`` (unscaled), mean over actions of the per-action means."""
+    info = ds.info
+    errors = []
+    model.eval()
+    for x, y in data:
+        pred = model.predict(x)["robot"].cpu().numpy()
+        errors.append(window_errors(pred, y.cpu().numpy(), info.window, info.error_groups,
+                                    info.error_coords))
+    model.train()
+    return mean_of_actions(pool_by_action(errors, ds.actions, info.action_names))
+
+
+class _Log:
+    """TensorBoard writer created lazily (importing tensorboard costs ~1 s)."""
+
+    def __init__(self, run_dir: Path, enabled: bool) -> None:
+        self.run_dir, self.enabled, self._w = run_dir, enabled, None
+
+    def scalars(self, epoch: int, values: dict[str, float]) -> None:
+        if not self.enabled:
+            return
+        if self._w is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._w = SummaryWriter(log_dir=str(self.run_dir / "tb"))
+        for k, v in values.items():
+            self._w.add_scalar(k, v, epoch)
+
+    def close(self) -> None:
+        if self._w is not None:
+            self._w.close()
+
+
+def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
+          model: MoVEIntConfig | None = None, config: TrainConfig | None = None,
+          resume: bool = False, data_dir: str | os.PathLike | None = None,
+          progress: bool = True, tensorboard: bool = True) -> Path:
+    """Train MoVEInt on ``dataset``'s training split and write a run directory; returns it.
+
+    ``resume=True`` continues the run in ``out_dir`` (a finished run is returned as is).
+    An existing run directory is never overwritten without ``resume``.
+    """
+    run = Path(out_dir)
+    ds = load(dataset, "train", data_dir) if isinstance(dataset, str) else dataset
+    if ds.split != "train":
+        raise ValueError("train() takes the 'train' split; the test split is for evaluation only")
+    if (run / ck.CONFIG).exists():
+        if not resume:
+            raise CheckpointError(f"{run} already holds a run; pass --resume to continue it, or "
+                                  "choose a new --out directory")
+        saved = ck.load_json(run / ck.CONFIG)
+        if saved.get("dataset") != ds.name:
+            raise CheckpointError(f"{run} was trained on '{saved.get('dataset')}', not "
+                                  f"'{ds.name}'; use a new --out directory")
+        model = MoVEIntConfig.from_dict(saved["model"])
+        config = TrainConfig.from_dict(saved["train"])
+    model = model or MoVEIntConfig.for_dataset(ds.info)
+    config = config or TrainConfig()
+    if (model.input_dim, model.target_dim) != (ds.info.input_dim, ds.info.target_dim):
+        raise CheckpointError(f"model sizes {model.input_dim}->{model.target_dim} do not match "
+                              f"dataset '{ds.name}' ({ds.info.input_dim}->{ds.info.target_dim})")
+    torch.set_num_threads(config.num_threads)
+    device = config.device
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise RuntimeError("--device cuda was given but no CUDA device is available")
+
+    fit, val = split_validation(ds, config.val_fraction, config.val_seed)
+    torch.manual_seed(config.seed)
+    net = MoVEInt(model).to(device)
+    opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    start, best, best_epoch, stale = 0, math.inf, -1, 0
+    if (run / ck.STATE).exists():
+        state = ck.load_state(run / ck.STATE)
+        net.load_state_dict(ck.load_weights(run / ck.LAST))
+        opt.load_state_dict(state["optimizer"])
+        start, best, best_epoch = state["epoch"] + 1, state["best"], state["best_epoch"]
+        stale = state["stale"]
+        if state.get("finished"):
+            return run
+    else:
+        run.mkdir(parents=True, exist_ok=True)
+        ck.save_json(run / ck.CONFIG, {
+            "method": "moveint", "dataset": ds.name, "model": model.to_dict(),
+            "train": config.to_dict(), "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+            "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
+            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
+                         "python": platform.python_version()}})
+        (run / ck.HISTORY).unlink(missing_ok=True)
+
+    fit_data, val_data = to_tensors(fit, device), to_tensors(val, device)
+    log = _Log(run, tensorboard)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=config.epochs, initial=start, desc=f"train {ds.name}", unit="ep")
+    gen = torch.Generator(device=device)
+    net.train()
+    try:
+        for epoch in range(start, config.epochs):
+            order = np.random.default_rng(epoch_seed(config.seed, epoch, 0)).permutation(len(fit))
+            gen.manual_seed(epoch_seed(config.seed, epoch, 1))
+            sums = np.zeros(5)
+            for i in order:
+                x, y = fit_data[i]
+                terms = net.loss(x, y, gen)
+                opt.zero_grad(set_to_none=True)
+                terms.total.backward()
+                opt.step()
+                sums += [t.item() for t in terms]
+            terms_mean = dict(zip(("loss", "recon_vae", "recon_bc", "kl", "sep"),
+                                  (sums / len(order)).tolist(), strict=True))
+            val_err = validation_error(net, val, val_data) if len(val) else terms_mean["loss"]
+            improved = val_err < best
+            if improved:
+                best, best_epoch, stale = val_err, epoch, 0
+                ck.save_weights(run / ck.BEST, net.state_dict(), {"epoch": str(epoch)})
+            else:
+                stale += 1
+            stop = config.patience is not None and stale >= config.patience
+            finished = stop or epoch == config.epochs - 1
+            row = {"epoch": epoch, **terms_mean, "val_error": val_err, "best_epoch": best_epoch}
+            with open(run / ck.HISTORY, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            ck.save_weights(run / ck.LAST, net.state_dict(), {"epoch": str(epoch)})
+            ck.save_state(run / ck.STATE, {"optimizer": opt.state_dict(), "epoch": epoch,
+                                           "best": best, "best_epoch": best_epoch,
+                                           "stale": stale, "finished": finished})
+            log.scalars(epoch, {f"train/{k}": v for k, v in terms_mean.items()}
+                        | {"val/error": val_err})
+            if bar is not None:
+                bar.set_postfix(loss=f"{terms_mean['loss']:.3g}",
+                                bc=f"{terms_mean['recon_bc']:.3g}",
+                                vae=f"{terms_mean['recon_vae']:.3g}",
+                                kl=f"{terms_mean['kl']:.3g}", sep=f"{terms_mean['sep']:.3g}",
+                                val=f"{val_err:.3g}", refresh=False)
+                bar.update(1)
+            if stop:
+                break
+    finally:
+        log.close()
+        if bar is not None:
+            bar.close()
+    return run

@@ -1,0 +1,239 @@
+"""The data layer: counts of PROTOCOL.md §2, window offset, transforms, formats, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import moveint.datasets as mds
+from moveint.datasets import formats, registry
+from moveint.datasets.retarget import pepper_right_arm
+from moveint.datasets.transforms import resample, velocity, with_velocity
+from moveint.datasets.windowing import make_samples, num_windows
+from moveint.errors import DataError, DataNotFoundError
+
+PROTOCOL_WINDOWS = {
+    ("nuisi-pepper", "train"): [3699, 2209, 1434, 1662],
+    ("nuisi-pepper", "test"): [1213, 663, 553, 552],
+    ("nuisi-hhi", "train"): [3699, 2209, 1434, 1662],
+    ("nuisi-hhi", "test"): [1213, 663, 553, 552],
+    ("buetepage-yumi", "train"): [850, 730, 686, 726],
+    ("buetepage-yumi", "test"): [257, 201, 189, 282],
+}
+PROTOCOL_TRAJ = {("nuisi", "train"): [9, 8, 9, 7], ("nuisi", "test"): [3, 3, 3, 2],
+                 ("buetepage", "train"): [8, 8, 8, 8], ("buetepage", "test"): [2, 2, 2, 3]}
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize(("name", "split"), list(PROTOCOL_WINDOWS))
+def test_protocol_counts(data_dir, name, split):
+    ds = mds.load(name, split, data_dir)
+    per = ds.per_action()
+    assert [r["windows"] for r in per.values()] == PROTOCOL_WINDOWS[name, split]
+    family = name.split("-")[0]
+    assert [r["trajectories"] for r in per.values()] == PROTOCOL_TRAJ[family, split]
+    x, y = ds.samples(0)
+    assert x.shape[1] == 90
+    assert y.shape[1] == {"nuisi-pepper": 20, "nuisi-hhi": 90, "buetepage-yumi": 35}[name]
+    assert ds.info.sample_rate == (30.0 if family == "nuisi" else 20.0)
+
+
+@pytest.mark.realdata
+def test_window_offset_on_real_data(data_dir):
+    ds = mds.load("nuisi-hhi", "train", data_dir)
+    t = ds[0]
+    x, y = ds.samples(0)
+    k = 17
+    # input k = human frames k..k+4; target k = partner frames k+5..k+9 (the NEXT w frames)
+    np.testing.assert_array_equal(x[k].reshape(5, 18), t.human[k : k + 5])
+    np.testing.assert_array_equal(y[k].reshape(5, 18), t.robot[k + 5 : k + 10])
+    np.testing.assert_array_equal(t.human[:, :9], t.raw[:, :9])
+    np.testing.assert_array_equal(t.robot[:, :9], t.raw[:, 9:])
+    assert len(x) == t.length + 1 - 10
+
+
+@pytest.mark.realdata
+def test_yumi_resampling_order(data_dir):
+    """Velocity at 100 Hz first, then [pos, vel] and angles resampled to floor(0.2 T) frames."""
+    ds = mds.load("buetepage-yumi", "test", data_dir)
+    t = ds[3]
+    raw = t.raw
+    n = int(np.floor(0.2 * len(raw)))
+    assert t.length == n
+    i = 7
+    s = i * (len(raw) - 1) / (n - 1)
+    lo, frac = int(np.floor(s)), s - np.floor(s)
+    vel100 = velocity(raw[:, :9])
+    expect_vel = (1 - frac) * vel100[lo] + frac * vel100[min(lo + 1, len(raw) - 1)]
+    np.testing.assert_allclose(t.human[i, 9:], expect_vel, rtol=0, atol=1e-12)
+    expect_q = (1 - frac) * raw[lo, 9:] + frac * raw[min(lo + 1, len(raw) - 1), 9:]
+    np.testing.assert_allclose(t.robot[i], expect_q, rtol=0, atol=1e-12)
+
+
+def test_windows_hand_computed():
+    T = 12
+    human = np.arange(T)[:, None] * np.array([[1.0, 10.0]])
+    robot = np.arange(T)[:, None] * np.array([[-1.0]])
+    x, y = make_samples(human, robot, 5)
+    assert x.shape == (3, 10) and y.shape == (3, 5)
+    np.testing.assert_array_equal(x[0], [0, 0, 1, 10, 2, 20, 3, 30, 4, 40])
+    np.testing.assert_array_equal(y[0], [-5, -6, -7, -8, -9])
+    np.testing.assert_array_equal(y[2], [-7, -8, -9, -10, -11])
+    assert num_windows(9, 5) == 0 and num_windows(10, 5) == 1
+
+
+def test_velocity_and_resample():
+    x = np.array([[0.0], [1.0], [3.0], [6.0]])
+    np.testing.assert_array_equal(velocity(x)[:, 0], [0, 1, 2, 3])
+    np.testing.assert_array_equal(with_velocity(x)[:, 1], [0, 1, 2, 3])
+    x = np.arange(10.0)[:, None] ** 2  # T = 10 -> floor(0.2*10) = 2 frames at t = 0, 9
+    np.testing.assert_array_equal(resample(x, 0.2)[:, 0], [0.0, 81.0])
+    x = np.arange(15.0)[:, None]  # 3 frames at t = 0, 7, 14
+    np.testing.assert_array_equal(resample(x, 0.2)[:, 0], [0.0, 7.0, 14.0])
+
+
+def _pose(s, e, w):
+    return pepper_right_arm(np.array([s], float), np.array([e], float), np.array([w], float))[0]
+
+
+def test_pepper_retarget_arm_down():
+    q = _pose([0, 0, 0], [0, 0, -0.3], [0, 0, -0.6])
+    roll_s = np.arcsin(-0.0087 / 0.3)
+    np.testing.assert_allclose(q, [np.pi / 2, roll_s, abs(roll_s + 0.0087), 0.0087], atol=1e-9)
+
+
+def test_pepper_retarget_forward_elbow_up():
+    q = _pose([0, 0, 0], [0.3, 0, 0], [0.3, 0, 0.25])
+    np.testing.assert_allclose(q, [0.0, np.arcsin(-0.0087 / 0.3), np.pi / 2, 1.562], atol=1e-9)
+
+
+def test_pepper_retarget_side_straight():
+    q = _pose([0, 0, 0], [0, -0.3, 0], [0, -0.6, 0])
+    # pitch = atan2(0, 0) - pi/2; roll_s = arcsin(-1) clipped; yaw = pi/2 + (roll_s + roll_e)
+    np.testing.assert_allclose(q, [-np.pi / 2, -1.562, np.pi / 2 - 1.562 + 0.0087, 0.0087],
+                               atol=1e-9)
+
+
+def _nuisi_like_file(tmp_path, train, test, name="traj_data.npz", labels=None):
+    def obj(lst):
+        a = np.empty(len(lst), dtype=object)
+        a[:] = lst
+        return a
+    arrays = {"train_data": obj(train), "test_data": obj(test)}
+    arrays.update(labels or {"train_labels": np.zeros(len(train)),
+                             "test_labels": np.zeros(len(test))})
+    path = tmp_path / name
+    np.savez_compressed(path, **arrays)
+    return path
+
+
+def _walk(T, D=18, seed=0):
+    return np.cumsum(np.random.default_rng(seed).normal(0, 0.01, (T, D)), axis=0)
+
+
+def test_nan_names_trajectory_and_frame(tmp_path):
+    bad = _walk(30)
+    bad[12, 4] = np.nan
+    (tmp_path / "nuisi").mkdir()
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(30), bad], [_walk(30)])
+    with pytest.raises(DataError, match=r"train_data\]\[1\].*frame 12, column 4"):
+        mds.load("nuisi-hhi", "train", tmp_path)
+
+
+def test_short_trajectory_and_wrong_columns(tmp_path):
+    (tmp_path / "nuisi").mkdir()
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(30), _walk(9)], [_walk(30)])
+    with pytest.raises(DataError, match=r"\[1\]: 9 frames, shorter than two windows"):
+        mds.load("nuisi-pepper", "train", tmp_path)
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(30, D=17)], [_walk(30)])
+    with pytest.raises(DataError, match=r"shape \(30, 17\), expected \(T, 18\)"):
+        mds.load("nuisi-pepper", "train", tmp_path)
+
+
+def test_missing_file_says_where_and_how(tmp_path, monkeypatch):
+    monkeypatch.delenv("MOVEINT_DATA_DIR", raising=False)
+    with pytest.raises(DataNotFoundError) as err:
+        mds.load("buetepage-yumi", "train", tmp_path)
+    msg = str(err.value)
+    assert str(tmp_path / "buetepage_hr" / "traj_data.npz") in msg
+    assert "moveint data download buetepage-yumi" in msg
+
+
+def test_unknown_name_suggests_closest():
+    with pytest.raises(DataError, match="Did you mean 'nuisi-pepper'"):
+        mds.load("nuisi_peper")
+    with pytest.raises(DataError, match="unknown split"):
+        mds.load("synthetic", "validation")
+
+
+def test_buetepage_hhi_and_pepper_format(tmp_path):
+    """Bütepage HHI: 100 Hz, positions resampled first, velocities after, Pepper from person 2."""
+    ends_tr, ends_te = formats.RANGES["buetepage"]["train"], formats.RANGES["buetepage"]["test"]
+    rng = np.random.default_rng(1)
+    train = [_walk(int(rng.integers(60, 80)), seed=i) for i in range(ends_tr[-1])]
+    test = [_walk(60, seed=1000 + i) for i in range(ends_te[-1])]
+    def onehot(trajs, ends):
+        out = np.empty(len(trajs), object)
+        for i, t in enumerate(trajs):
+            out[i] = np.eye(5)[np.full(len(t), np.searchsorted(ends, i, side="right"))]
+        return out
+    labels = {"train_labels": onehot(train, ends_tr), "test_labels": onehot(test, ends_te)}
+    (tmp_path / "buetepage").mkdir()
+    _nuisi_like_file(tmp_path / "buetepage", train, test, labels=labels)
+    hhi = mds.load("buetepage-hhi", "train", tmp_path)
+    assert [r["trajectories"] for r in hhi.per_action().values()] == [24, 30, 56, 39]
+    t = hhi[30]
+    pos = resample(train[30], 0.2)
+    np.testing.assert_allclose(t.human, with_velocity(pos[:, :9]))
+    np.testing.assert_allclose(t.robot, with_velocity(pos[:, 9:]))
+    assert hhi.info.sample_rate == 20.0 and hhi.samples(0)[1].shape[1] == 90
+    pep = mds.load("buetepage-pepper", "test", tmp_path)
+    assert [r["trajectories"] for r in pep.per_action().values()] == [7, 8, 14, 10]
+    pos = resample(test[0], 0.2)
+    np.testing.assert_allclose(pep[0].robot, pepper_right_arm(pos[:, 9:12], pos[:, 12:15],
+                                                              pos[:, 15:18]))
+    assert pep.samples(0)[1].shape == (12 + 1 - 10, 20)
+
+
+def test_handover_format(tmp_path):
+    def split(n, seed):
+        data = np.empty((4, n), dtype=object)
+        for i in range(n):
+            T = 48 + 4 * (i % 3)
+            data[0, i] = _walk(T, 39, seed + i).reshape(T, 13, 3)
+            data[1, i] = _walk(T, 39, seed + 500 + i).reshape(T, 13, 3)
+            data[2, i] = _walk(T, 3, seed + 900 + i)
+            data[3, i] = np.zeros(T)
+        return data
+    train, test = split(168, 0), split(24, 10_000)
+    (tmp_path / "alap").mkdir()
+    np.savez_compressed(tmp_path / "alap" / "traj_data.npz", train_data=train, test_data=test,
+                        joints=np.array(formats.HANDOVER_JOINTS))
+    ds = mds.load("handover-hhi", "train", tmp_path)
+    assert [r["trajectories"] for r in ds.per_action().values()] == [105, 63]
+    assert ds.info.action_names == ("bimanual", "unimanual")
+    x, y = ds.samples(0)
+    assert x.shape == (12 + 1 - 10, 180) and y.shape == x.shape
+    cols = [formats.HANDOVER_JOINTS.index(j) for j in formats.HANDOVER_USED]
+    giver = train[0, 0][::4, cols].reshape(-1, 18)
+    np.testing.assert_allclose(ds[0].robot, with_velocity(giver))
+    np.testing.assert_allclose(ds[0].human[:, :18], train[1, 0][::4, cols].reshape(-1, 18))
+    assert mds.load("handover-hhi", "test", tmp_path).per_action()[1]["trajectories"] == 12
+
+
+def test_synthetic_is_embedded():
+    tr, te = mds.load("synthetic", "train"), mds.load("synthetic", "test")
+    assert len(tr) > len(te) > 0 and tr.info.input_dim == 90 and tr.info.target_dim == 90
+    assert registry.is_present("synthetic")
+
+
+def test_validation_split_is_stratified_and_fixed():
+    ds = mds.load("synthetic", "train")
+    fit, val = mds.split_validation(ds, 0.15)
+    assert len(fit) + len(val) == len(ds)
+    assert set(val.actions) == set(ds.actions)  # every action validated
+    assert not {t.index for t in fit} & {t.index for t in val}
+    again = mds.split_validation(ds, 0.15)[1]
+    assert [t.index for t in again] == [t.index for t in val]
+    with pytest.raises(ValueError):
+        mds.split_validation(mds.load("synthetic", "test"))
