@@ -153,15 +153,10 @@ def test_same_init_as_nn_gru() -> None:
 
 
 def test_state_dict_round_trip() -> None:
-    ref, fast = FastGRU(IN, H), torch.nn.GRU(IN, H)
-    ref.load_state_dict(fast.state_dict())  # nn.GRU -> FastGRU (strict)
-    other = FastGRU(IN, H)
-    fresh = torch.nn.GRU(IN, H)
-    fresh.load_state_dict(other.state_dict())  # FastGRU -> nn.GRU (strict)
-    for k, v in other.state_dict().items():
-        assert torch.equal(fresh.state_dict()[k], v)
-    for k, v in fast.state_dict().items():
-        assert torch.equal(ref.state_dict()[k], v)
+    for src, dst in [(torch.nn.GRU(IN, H), FastGRU(IN, H)), (FastGRU(IN, H), torch.nn.GRU(IN, H))]:
+        dst.load_state_dict(src.state_dict())  # strict: same keys and shapes
+        for k, v in src.state_dict().items():
+            assert torch.equal(dst.state_dict()[k], v), k
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])

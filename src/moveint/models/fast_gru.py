@@ -167,10 +167,9 @@ def compile_numba_kernels(dtypes: tuple[torch.dtype, ...] = (torch.float32, torc
         return 0.0
     t0 = time.perf_counter()
     for dtype in dtypes:
-        x, h0 = torch.zeros(2, 1, dtype=dtype), torch.zeros(1, dtype=dtype)
-        w = [torch.zeros(3, n, dtype=dtype, requires_grad=True) for n in (1, 1)]
-        b = [torch.zeros(3, dtype=dtype, requires_grad=True) for _ in range(2)]
-        out, _ = gru_sequence(x, h0, w[0], w[1], b[0], b[1], backend="numba")
+        x, h0 = torch.zeros(2, 1, dtype=dtype), torch.zeros(1, dtype=dtype)  # T=2, I=H=1
+        params = [torch.zeros(s, dtype=dtype, requires_grad=True) for s in [(3, 1), (3, 1), 3, 3]]
+        out, _ = gru_sequence(x, h0, *params, backend="numba")
         out.sum().backward()
     return time.perf_counter() - t0
 
@@ -209,7 +208,7 @@ class GRUSequenceFunction(torch.autograd.Function):
         need = ctx.needs_input_grad
         return (
             dgi @ w_ih if need[0] else None,  # (T, I)
-            torch.from_numpy(np.asarray(dh0)) if need[1] else None,  # (H,)
+            torch.from_numpy(dh0) if need[1] else None,  # (H,)
             dgi.t() @ x if need[2] else None,  # (3H, I)
             dgh.t() @ torch.cat([h0[None], out[:-1]]) if need[3] else None,  # (3H, H)
             dgi.sum(0) if need[4] else None,  # (3H,)
@@ -219,12 +218,14 @@ class GRUSequenceFunction(torch.autograd.Function):
 
 
 def _gru_sequence_torch(x: Tensor, h0: Tensor, weight_ih: Tensor, weight_hh: Tensor,
-                        bias_ih: Tensor, bias_hh: Tensor, train: bool = False
-                        ) -> tuple[Tensor, Tensor]:
-    """Reference path: exactly what nn.GRU(num_layers=1) does for unbatched input."""
+                        bias_ih: Tensor, bias_hh: Tensor) -> tuple[Tensor, Tensor]:
+    """Reference path: the op nn.GRU(num_layers=1) runs for unbatched input (as (T, 1, I)).
+
+    dropout is 0, so train=True changes nothing but lets cuDNN keep what its backward needs.
+    """
     out, h_T = torch._VF.gru(
         x.unsqueeze(1), h0.view(1, 1, -1), [weight_ih, weight_hh, bias_ih, bias_hh],
-        True, 1, 0.0, train, False, False,  # has_biases, layers, dropout, train, bidir, b_first
+        True, 1, 0.0, True, False, False,  # has_biases, layers, dropout, train, bidir, b_first
     )
     return out.squeeze(1), h_T.view(-1)
 

@@ -17,7 +17,7 @@ from torch import nn
 
 from moveint.models import losses
 from moveint.models.blocks import head, mlp, reparameterize, std_from_logstd
-from moveint.models.recurrent import GRU
+from moveint.models.fast_gru import FastGRU
 
 
 @dataclass
@@ -94,7 +94,7 @@ class HumanMDN(nn.Module):
         self.human_encoder = mlp([cfg.input_dim, *cfg.hidden], act, last_activation=True)
         self.human_mean = head(feat, n * z, head_act)
         self.human_logstd = head(feat, n * z, head_act)
-        self.human_rnn = GRU(feat, n * z)
+        self.human_rnn = FastGRU(feat, n * z)
         self.segment_logits = nn.Sequential(nn.Linear(n * z, n))
 
     def forward(self, x: torch.Tensor, h0: torch.Tensor | None = None) -> MDNOutput:

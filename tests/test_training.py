@@ -1,0 +1,135 @@
+"""Training, resume, evaluation and the CLI end to end (synthetic and a short real run)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+import moveint.datasets as mds
+from moveint.cli import main
+from moveint.errors import CheckpointError
+from moveint.evaluation.evaluate import evaluate, load_model, score
+from moveint.training import TrainConfig, train, trainer
+from moveint.training import checkpoint as ck
+
+
+def _weights(run, name=ck.LAST):
+    return ck.load_weights(run / name)
+
+
+def test_fixed_seed_is_deterministic(tmp_path):
+    cfg = TrainConfig(epochs=2, seed=3)
+    a = train("synthetic", tmp_path / "a", config=cfg, progress=False, tensorboard=False)
+    b = train("synthetic", tmp_path / "b", config=cfg, progress=False, tensorboard=False)
+    wa, wb = _weights(a), _weights(b)
+    assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    c = train("synthetic", tmp_path / "c", config=TrainConfig(epochs=2, seed=4), progress=False,
+              tensorboard=False)
+    assert not torch.equal(_weights(c)["robot_decoder.4.weight"], wa["robot_decoder.4.weight"])
+
+
+def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch):
+    cfg = TrainConfig(epochs=4, seed=1)
+    full = train("synthetic", tmp_path / "full", config=cfg, progress=False, tensorboard=False)
+
+    real = trainer.validation_error
+    calls = {"n": 0}
+
+    def dies_in_epoch_three(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt  # the process is killed during epoch 2 (0-based)
+        return real(*a, **k)
+
+    monkeypatch.setattr(trainer, "validation_error", dies_in_epoch_three)
+    with pytest.raises(KeyboardInterrupt):
+        train("synthetic", tmp_path / "cut", config=cfg, progress=False, tensorboard=False)
+    assert ck.load_state(tmp_path / "cut" / ck.STATE)["epoch"] == 1
+    monkeypatch.setattr(trainer, "validation_error", real)
+    with pytest.raises(CheckpointError, match="--resume"):
+        train("synthetic", tmp_path / "cut", config=cfg, progress=False)
+    train("synthetic", tmp_path / "cut", resume=True, progress=False, tensorboard=False)
+    w1, w2 = _weights(full), _weights(tmp_path / "cut")
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    b1, b2 = _weights(full, ck.BEST), _weights(tmp_path / "cut", ck.BEST)
+    assert all(torch.equal(b1[k], b2[k]) for k in b1)
+    rows = [json.loads(line) for line in (tmp_path / "cut" / ck.HISTORY).read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [0, 1, 2, 3]
+
+
+def test_validation_split_excludes_test_and_is_recorded(tmp_path):
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    cfg = json.loads((run / ck.CONFIG).read_text())
+    fit, val = cfg["splits"]["fit"], cfg["splits"]["val"]
+    n_train = len(mds.load("synthetic", "train"))
+    assert sorted(fit + val) == list(range(n_train)) and len(val) >= 4
+
+
+def test_wrong_dataset_is_refused(tmp_path):
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    with pytest.raises(CheckpointError, match="trained on 'synthetic'"):
+        evaluate(run, dataset="nuisi-hhi")
+    with pytest.raises(CheckpointError, match="not found"):
+        evaluate(tmp_path / "nothing")
+
+
+def _constant_baseline(name, data_dir):
+    """Predict the mean training target for every window: the error to beat."""
+    _, y_train = mds.load(name, "train", data_dir).all_samples()
+    test = mds.load(name, "test", data_dir)
+    const = y_train.mean(0)
+    return score(test, [np.broadcast_to(const, test.samples(i)[1].shape)
+                        for i in range(len(test))])
+
+
+@pytest.mark.realdata
+def test_short_real_training_beats_constant(tmp_path, data_dir):
+    run = train("nuisi-pepper", tmp_path / "np", config=TrainConfig(epochs=40), data_dir=data_dir,
+                progress=False, tensorboard=False)
+    ours = evaluate(run, data_dir=data_dir).scores
+    const = _constant_baseline("nuisi-pepper", data_dir)
+    for o, c in zip(ours, const, strict=True):
+        assert o.mean < 0.6 * c.mean, (o, c)
+    assert np.mean([o.mean for o in ours]) < 0.35 * np.mean([c.mean for c in const])
+
+
+def test_synthetic_end_to_end_through_cli(tmp_path, capsys):
+    run = tmp_path / "syn"
+    assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "30"]) == 0
+    out = capsys.readouterr().out
+    assert "Table II measure" in out and (run / "model.safetensors").is_file()
+    assert (run / "eval_test.json").is_file() and (run / "eval_test.csv").is_file()
+    assert list((run / "tb").glob("events.out.tfevents.*"))
+    result = json.loads((run / "eval_test.json").read_text())
+    const = _constant_baseline("synthetic", None)
+    for o, c in zip(result["actions"], const, strict=True):
+        assert o["mean"] < 0.5 * c.mean  # learnable: far better than a constant
+    assert main(["evaluate", str(run)]) == 0
+    assert main(["train", "--dataset", "synthetic", "--out", str(run)]) == 2  # never overwrite
+    assert "--resume" in capsys.readouterr().err
+    root = tmp_path / "rep"
+    assert main(["reproduce", "--seeds", "0", "1", "--epochs", "2", "--out", str(root),
+                 "--jobs", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "mean ± std across seeds" in text and "wave" in text
+    assert main(["reproduce", "--seeds", "0", "1", "--epochs", "2", "--out", str(root)]) == 0
+    assert "re-using finished run" in capsys.readouterr().out
+    model, cfg = load_model(root / "synthetic" / "moveint-seed1")
+    assert cfg["train"]["seed"] == 1 and cfg["dataset"] == "synthetic"
+
+
+def test_console_script_installed(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "moveint.cli", "data", "info", "synthetic"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "[train] 32 trajectories" in res.stdout and "x100" in res.stdout
+    res = subprocess.run([sys.executable, "-m", "moveint.cli", "data", "info", "nuisi-pepr"],
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2 and "Did you mean 'nuisi-pepper'" in res.stderr
