@@ -237,3 +237,20 @@ def test_validation_split_is_stratified_and_fixed():
     assert [t.index for t in again] == [t.index for t in val]
     with pytest.raises(ValueError):
         mds.split_validation(mds.load("synthetic", "test"))
+
+
+@pytest.mark.realdata
+def test_cli_data_info_shows_protocol_counts(data_dir, capsys):
+    from moveint.cli import main
+
+    assert main(["data", "info", "nuisi-pepper", "--data-dir", str(data_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "[train] 33 trajectories, 9004 windows" in out
+    assert "[test] 11 trajectories, 2981 windows" in out
+    for n in (3699, 2209, 1434, 1662, 1213, 663, 553, 552):
+        assert f" {n} " in out
+    assert "RShoulderPitch" in out and "30 Hz" in out and "rad^2" in out
+    assert main(["data", "info", "buetepage-yumi", "--data-dir", str(data_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "[train] 32 trajectories, 2992 windows" in out
+    assert "[test] 9 trajectories, 929 windows" in out

@@ -299,3 +299,26 @@ def test_bad_sha_argument(tmp_path: Path) -> None:
         is_present(tmp_path / "x", "abc")
     with pytest.raises(ValueError):
         download_file("http://127.0.0.1:1/x", tmp_path / "x", "xyz", **FAST)
+
+
+def test_cli_download_then_load(server: Server, tmp_path: Path, capsys, monkeypatch) -> None:
+    """`moveint data download` stores the file where `load` finds it; a bad file never lands."""
+    from moveint.cli import main
+    from moveint.datasets import load
+
+    monkeypatch.delenv("MOVEINT_DATA_DIR", raising=False)
+    dest = tmp_path / "data"
+    wrong = server.url("ok", BUETEPAGE)  # another file under nuisi's name -> checksum mismatch
+    assert main(["data", "download", "nuisi-pepper", "--data-dir", str(dest), "--url", wrong]) == 2
+    assert "sha256" in capsys.readouterr().err
+    assert not (dest / NUISI).exists() and _leftovers(dest / "nuisi") == []
+    url = server.url("ok", NUISI)
+    assert main(["data", "download", "nuisi-pepper", "--data-dir", str(dest), "--url", url]) == 0
+    assert NUISI_SHA in capsys.readouterr().out
+    assert len(load("nuisi-pepper", "test", dest)) == 11
+    assert main(["data", "download", "nuisi-hhi", "--data-dir", str(dest), "--url", url]) == 0
+    assert "already present" in capsys.readouterr().out  # the same file serves both names
+    assert main(["data", "list", "--data-dir", str(dest)]) == 0
+    listing = capsys.readouterr().out
+    assert any(line.startswith("nuisi-pepper") and " yes " in line for line in listing.splitlines())
+    assert any(line.startswith("buetepage-yumi") and " no " in line for line in listing.splitlines())

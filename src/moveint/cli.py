@@ -116,14 +116,13 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 def _reproduce(args: argparse.Namespace) -> None:
     from moveint.evaluation.reproduce import format_summary, reproduce
-    from moveint.training import TrainConfig
 
     epochs = args.epochs if args.epochs is not None else (100 if args.dataset == "synthetic"
                                                           else 400)
-    cfg = TrainConfig(epochs=epochs, device=args.device)
     print(f"reproduce {args.dataset}: seeds {args.seeds}, {epochs} epochs, runs in "
           f"{Path(args.out) / args.dataset}")
-    results, rows = reproduce(args.dataset, args.seeds, args.out, cfg, args.data_dir, args.jobs)
+    results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,
+                              args.jobs, device=args.device)
     print(format_summary(args.dataset, results[0].unit, args.seeds, rows))
 
 

@@ -9,14 +9,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from moveint.datasets import InteractionDataset, load
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import ActionScore, pool_by_action, window_errors
 from moveint.evaluation.paper import paper_value
-from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
+from moveint.training.methods import load_predictor, predict_dataset
+from moveint.training.moveint_method import load_model  # noqa: F401  (re-exported)
 
 
 @dataclass
@@ -26,36 +26,11 @@ class EvalResult:
     split: str
     unit: str
     scores: list[ActionScore]
+    method: str = "moveint"
 
     def to_dict(self) -> dict:
-        return {"run": self.run, "dataset": self.dataset, "split": self.split,
+        return {"run": self.run, "method": self.method, "dataset": self.dataset, "split": self.split,
                 "unit": self.unit, "actions": [dataclasses.asdict(s) for s in self.scores]}
-
-
-def load_model(run_dir: str | os.PathLike, weights: str = ck.BEST) -> tuple[MoVEInt, dict]:
-    """Rebuild the model of a run directory from its config and safetensors weights."""
-    run = Path(run_dir)
-    cfg = ck.load_json(run / ck.CONFIG)
-    if cfg.get("method", "moveint") != "moveint":
-        raise CheckpointError(f"{run}: method '{cfg.get('method')}' is not moveint")
-    model = MoVEInt(MoVEIntConfig.from_dict(cfg["model"]))
-    try:
-        model.load_state_dict(ck.load_weights(run / weights))
-    except RuntimeError as exc:
-        raise CheckpointError(f"{run / weights}: weights do not fit the config ({exc})") from exc
-    model.eval()
-    return model, cfg
-
-
-def predict_trajectories(model: MoVEInt, ds: InteractionDataset, components: bool = False
-                         ) -> list[dict[str, np.ndarray]]:
-    """Online predictions per trajectory (GRU from a zero state over its windows in order)."""
-    out = []
-    for i in range(len(ds)):
-        x, _ = ds.samples(i)
-        pred = model.predict(torch.as_tensor(x, dtype=torch.float32), components=components)
-        out.append({k: v.numpy() for k, v in pred.items()})
-    return out
 
 
 def score(ds: InteractionDataset, predictions: list[np.ndarray]) -> list[ActionScore]:
@@ -73,18 +48,21 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
              save: bool = True) -> EvalResult:
     """Table II measure of a run on ``split``; writes ``eval_<split>.json`` / ``.csv`` in the run."""
     run = Path(run_dir)
-    model, cfg = load_model(run)
+    predictor = load_predictor(run)
+    cfg = predictor.config
     name = dataset or cfg["dataset"]
     if name != cfg["dataset"]:
         raise CheckpointError(f"{run} was trained on '{cfg['dataset']}', not '{name}': its "
                               "inputs/targets mean different things; evaluate it on its own "
                               "dataset or train a model for this one")
     ds = load(name, split, data_dir)
-    if (ds.info.input_dim, ds.info.target_dim) != (model.cfg.input_dim, model.cfg.target_dim):
-        raise CheckpointError(f"{run}: model {model.cfg.input_dim}->{model.cfg.target_dim} does "
-                              f"not fit '{name}' ({ds.info.input_dim}->{ds.info.target_dim})")
-    preds = [p["robot"] for p in predict_trajectories(model, ds)]
-    result = EvalResult(str(run), name, split, ds.info.error_unit, score(ds, preds))
+    dims = cfg.get("dims") or [cfg["model"]["input_dim"], cfg["model"]["target_dim"]]
+    if tuple(dims) != (ds.info.input_dim, ds.info.target_dim):
+        raise CheckpointError(f"{run}: model {dims[0]}->{dims[1]} does not fit '{name}' "
+                              f"({ds.info.input_dim}->{ds.info.target_dim})")
+    preds = [p["robot"] for p in predict_dataset(predictor, ds)]
+    result = EvalResult(str(run), name, split, ds.info.error_unit, score(ds, preds),
+                        cfg.get("method", "moveint"))
     if save:
         save_result(result, run / f"eval_{split}")
     return result
@@ -97,16 +75,16 @@ def save_result(result: EvalResult, stem: Path) -> None:
         w.writerow(["dataset", "split", "action", "mean", "std", "windows", "trajectories",
                     "paper_mean", "paper_std", "unit"])
         for s in result.scores:
-            p = paper_value(result.dataset, s.action) or (None, None)
+            p = paper_value(result.dataset, s.action, result.method) or (None, None)
             w.writerow([result.dataset, result.split, s.action, f"{s.mean:.6g}", f"{s.std:.6g}",
                         s.windows, s.trajectories, p[0], p[1], result.unit])
 
 
 def format_table(result: EvalResult) -> str:
-    lines = [f"{result.dataset} [{result.split}] Table II measure ({result.unit})",
-             f"{'action':<20}{'ours mean ± std':>22}{'paper MoVEInt':>20}{'ratio':>8}{'windows':>9}"]
+    lines = [f"{result.dataset} [{result.split}] {result.method}: Table II measure ({result.unit})",
+             f"{'action':<20}{'ours mean ± std':>22}{'paper':>20}{'ratio':>8}{'windows':>9}"]
     for s in result.scores:
-        p = paper_value(result.dataset, s.action)
+        p = paper_value(result.dataset, s.action, result.method)
         paper = f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
         ratio = f"{s.mean / p[0]:.2f}" if p else "-"
         lines.append(f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -14,7 +16,7 @@ from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
-from moveint.training.trainer import TrainConfig, train
+from moveint.training.methods import get_method
 
 
 @dataclass
@@ -37,62 +39,67 @@ def _is_finished(run: Path) -> bool:
     return bool(ck.load_state(run / ck.STATE).get("finished"))
 
 
-def _train_one(dataset: str, run: str, config: TrainConfig, data_dir: str | None) -> str:
-    train(dataset, run, config=config, resume=True, data_dir=data_dir, progress=False)
+def _fit_one(method: str, dataset: str, run: str, seed: int, epochs: int,
+             data_dir: str | None, kw: dict[str, Any]) -> str:
+    get_method(method).fit(dataset, Path(run), seed=seed, epochs=epochs, data_dir=data_dir,
+                           resume=True, progress=False, **kw)
     return run
 
 
-def _check_reusable(run: Path, config: TrainConfig) -> None:
-    saved = ck.load_json(run / ck.CONFIG)["train"]
-    want = config.to_dict()
-    diff = {k: (saved.get(k), v) for k, v in want.items() if saved.get(k) != v}
+def _check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any]) -> None:
+    saved = ck.load_json(run / ck.CONFIG).get("train", {})
+    want = {"seed": seed, "epochs": epochs, **kw}
+    diff = {k: (saved.get(k), v) for k, v in want.items() if k in saved and saved[k] != v}
     if diff:
         raise CheckpointError(f"{run} exists with other training settings {diff} (saved, asked); "
                               "remove it or use another --out root")
 
 
-def train_seeds(dataset: str, seeds: list[int], root: Path, config: TrainConfig,
-                data_dir: str | os.PathLike | None = None, jobs: int = 1,
-                log=print) -> list[Path]:  # noqa: ANN001
-    """Train (or resume) every seed's run; finished runs are re-used. Returns the run dirs."""
-    runs = [run_dir_for(root, dataset, s) for s in seeds]
+def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
+                data_dir: str | os.PathLike | None = None, jobs: int = 1, method: str = "moveint",
+                log: Callable[[str], None] = print, **kw: Any) -> list[Path]:
+    """Train (or resume) every seed's run of ``method``; finished runs are re-used."""
+    runs = [run_dir_for(root, dataset, s, method) for s in seeds]
     todo = []
     for seed, run in zip(seeds, runs, strict=True):
-        cfg = TrainConfig(**{**config.to_dict(), "seed": seed})
         if (run / ck.CONFIG).exists():
-            _check_reusable(run, cfg)
+            _check_reusable(run, seed, epochs, kw)
             if _is_finished(run):
-                log(f"  seed {seed}: re-using finished run {run}")
+                log(f"  {method} seed {seed}: re-using finished run {run}")
                 continue
-        todo.append((str(run), cfg))
+        todo.append((str(run), seed))
     dd = None if data_dir is None else str(data_dir)
     if jobs <= 1 or len(todo) <= 1:
-        for run, cfg in todo:
-            log(f"  seed {cfg.seed}: training -> {run}")
-            train(dataset, run, config=cfg, resume=True, data_dir=dd, progress=True)
+        for run, seed in todo:
+            log(f"  {method} seed {seed}: training -> {run}")
+            get_method(method).fit(dataset, Path(run), seed=seed, epochs=epochs, data_dir=dd,
+                                   resume=True, progress=True, **kw)
     elif todo:
-        log(f"  training {len(todo)} seed(s) in {jobs} processes ...")
+        log(f"  {method}: training {len(todo)} seed(s) in {jobs} processes ...")
         with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_train_one, dataset, run, cfg, dd) for run, cfg in todo]
+            futures = [pool.submit(_fit_one, method, dataset, run, seed, epochs, dd, kw)
+                       for run, seed in todo]
             for fut in as_completed(futures):
                 log(f"  finished {fut.result()}")
     return runs
 
 
 def summarise(results: list[EvalResult]) -> list[SeedSummary]:
-    dataset = results[0].dataset
+    dataset, method = results[0].dataset, results[0].method
     actions = [s.action for s in results[0].scores]
     out = []
     for a in actions:
         vals = [next(s.mean for s in r.scores if s.action == a) for r in results]
-        p = paper_value(dataset, a)
+        p = paper_value(dataset, a, method)
+        orig = ORIGINAL_FROM_SCRATCH.get(dataset, {}).get(a) if method == "moveint" else None
         out.append(SeedSummary(a, float(np.mean(vals)), float(np.std(vals)), vals,
-                               p[0] if p else None, ORIGINAL_FROM_SCRATCH.get(dataset, {}).get(a)))
+                               p[0] if p else None, orig))
     return out
 
 
-def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSummary]) -> str:
-    head = (f"{dataset}: MoVEInt, test split, seeds {' '.join(map(str, seeds))} - mean ± std "
+def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSummary],
+                   method: str = "moveint") -> str:
+    head = (f"{dataset}: {method}, test split, seeds {' '.join(map(str, seeds))} - mean ± std "
             f"across seeds of the per-seed means ({unit})")
     lines = [head, f"{'action':<20}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
                    f"{'orig. code':>12}{'ours/orig':>11}   per seed"]
@@ -108,12 +115,12 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
 
 
 def reproduce(dataset: str = "synthetic", seeds: list[int] | None = None,
-              root: str | os.PathLike = "runs", config: TrainConfig | None = None,
-              data_dir: str | os.PathLike | None = None, jobs: int = 1,
-              log=print) -> tuple[list[EvalResult], list[SeedSummary]]:  # noqa: ANN001
+              root: str | os.PathLike = "runs", epochs: int = 400,
+              data_dir: str | os.PathLike | None = None, jobs: int = 1, method: str = "moveint",
+              log: Callable[[str], None] = print, **kw: Any
+              ) -> tuple[list[EvalResult], list[SeedSummary]]:
     """Train every seed (re-using finished runs), evaluate each on the test split, summarise."""
     seeds = list(seeds if seeds is not None else [0, 1, 2])
-    config = config or TrainConfig()
-    runs = train_seeds(dataset, seeds, Path(root), config, data_dir, jobs, log)
+    runs = train_seeds(dataset, seeds, Path(root), epochs, data_dir, jobs, method, log, **kw)
     results = [evaluate(r, "test", data_dir) for r in runs]
     return results, summarise(results)

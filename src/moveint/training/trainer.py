@@ -13,6 +13,7 @@ import json
 import math
 import os
 import platform
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,9 @@ class TrainConfig:
     patience: int | None = None  # early stop after this many epochs without improvement
     device: str = "cpu"
     num_threads: int = 1  # tiny matrices: one thread is fastest and leaves a core for a 2nd run
+    lr_schedule: str = "constant"  # or "cosine": lr decays to lr_min_factor * lr at the end
+    lr_min_factor: float = 0.05
+    gru_backend: str = "auto"  # FastGRU kernels: auto (numba, else numpy) or torch (nn.GRU ops)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -48,6 +52,16 @@ class TrainConfig:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
         return cls(**{k: v for k, v in d.items() if k in {f.name for f in dataclasses.fields(cls)}})
+
+
+def learning_rate(config: TrainConfig, epoch: int) -> float:
+    """Learning rate of ``epoch`` (a pure function of it, so resuming needs no scheduler state)."""
+    if config.lr_schedule == "constant":
+        return config.lr
+    if config.lr_schedule == "cosine":
+        m = config.lr_min_factor
+        return config.lr * (m + (1 - m) * 0.5 * (1 + math.cos(math.pi * epoch / config.epochs)))
+    raise ValueError(f"unknown lr_schedule '{config.lr_schedule}' (constant or cosine)")
 
 
 def epoch_seed(seed: int, epoch: int, stream: int) -> int:
@@ -135,6 +149,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     fit, val = split_validation(ds, config.val_fraction, config.val_seed)
     torch.manual_seed(config.seed)
     net = MoVEInt(model).to(device)
+    net.human_encoder.human_rnn.backend = config.gru_backend
     # fused: one kernel for all parameters; ~15% faster steps for this many small tensors
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay,
                             fused=True)
@@ -150,7 +165,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     else:
         run.mkdir(parents=True, exist_ok=True)
         ck.save_json(run / ck.CONFIG, {
-            "method": "moveint", "dataset": ds.name, "model": model.to_dict(),
+            "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
+            "model": model.to_dict(),
             "train": config.to_dict(), "data": {"file": ds.info.file, "sha256": ds.info.sha256},
             "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
             "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
@@ -168,8 +184,11 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     net.train()
     try:
         for epoch in range(start, config.epochs):
+            t_epoch = time.perf_counter()
             order = np.random.default_rng(epoch_seed(config.seed, epoch, 0)).permutation(len(fit))
             gen.manual_seed(epoch_seed(config.seed, epoch, 1))
+            for group in opt.param_groups:
+                group["lr"] = learning_rate(config, epoch)
             sums = np.zeros(5)
             for i in order:
                 x, y = fit_data[i]
@@ -189,7 +208,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                 stale += 1
             stop = config.patience is not None and stale >= config.patience
             finished = stop or epoch == config.epochs - 1
-            row = {"epoch": epoch, **terms_mean, "val_error": val_err, "best_epoch": best_epoch}
+            row = {"epoch": epoch, **terms_mean, "val_error": val_err, "best_epoch": best_epoch,
+                   "seconds": time.perf_counter() - t_epoch}
             with open(run / ck.HISTORY, "a") as f:
                 f.write(json.dumps(row) + "\n")
             ck.save_weights(run / ck.LAST, net.state_dict(), {"epoch": str(epoch)})

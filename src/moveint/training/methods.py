@@ -1,0 +1,80 @@
+"""One interface for every method (MoVEInt and the baselines): fit, load, predict online.
+
+A method is registered under a name; its run directories carry that name in
+``config.json["method"]``, so ``evaluate``, ``reproduce``, ``compare``, the runtime and the
+figures work for any of them.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory
+from moveint.errors import CheckpointError
+from moveint.training import checkpoint as ck
+
+
+class Predictor(Protocol):
+    """A trained model that predicts a test trajectory the way an online controller would."""
+
+    config: dict[str, Any]  # the run's config.json
+
+    def predict_trajectory(self, traj: Trajectory, info: DatasetInfo) -> dict[str, np.ndarray]:
+        """``{"robot": (K, target_dim), ...}`` for the K windows of ``traj``, in order, causally.
+
+        Methods may add keys (e.g. ``alpha`` (K, N), ``components`` (K, N, target_dim)).
+        Baselines that use the true action label or a ground-truth first frame at test time (as
+        published) read them from ``traj``.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    description: str
+    # fit(dataset, run_dir, *, seed, epochs, data_dir, resume, progress) -> run_dir
+    fit: Callable[..., Path]
+    load: Callable[[Path], Predictor]
+
+
+_METHODS: dict[str, Method] = {}
+
+
+def register(method: Method) -> Method:
+    _METHODS[method.name] = method
+    return method
+
+
+def get_method(name: str) -> Method:
+    _load_builtin()
+    if name not in _METHODS:
+        raise CheckpointError(f"unknown method '{name}'; known: {', '.join(sorted(_METHODS))}")
+    return _METHODS[name]
+
+
+def method_names() -> list[str]:
+    _load_builtin()
+    return list(_METHODS)
+
+
+def load_predictor(run_dir: str | os.PathLike) -> Predictor:
+    """The predictor of any run directory, dispatched on ``config.json["method"]``."""
+    run = Path(run_dir)
+    cfg = ck.load_json(run / ck.CONFIG)
+    return get_method(cfg.get("method", "moveint")).load(run)
+
+
+def predict_dataset(predictor: Predictor, ds: InteractionDataset) -> list[dict[str, np.ndarray]]:
+    return [predictor.predict_trajectory(t, ds.info) for t in ds]
+
+
+def _load_builtin() -> None:
+    # Importing a method module registers it; kept lazy so `moveint data ...` stays fast.
+    import moveint.training.moveint_method  # noqa: F401
