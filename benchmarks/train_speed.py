@@ -3,7 +3,9 @@
 Measured side by side in one run on this machine:
   * ``torch``  - the original design: ``nn.GRU`` ops, autograd unrolls the recurrence;
   * ``fast``   - moveint's default: the GRU recurrence in compiled numba loops (FastGRU).
-Both use one whole trajectory per optimizer step (the paper's schedule), AdamW, 1 CPU thread.
+Both use one whole trajectory per optimizer step (the paper's schedule), AdamW, 1 CPU thread,
+and one training phase (``refit=False``: the default refit on all training trajectories runs a
+second phase of at most the same length).
 
     python benchmarks/train_speed.py [--data-dir DIR] [--epochs 400] [--probe-epochs 3]
         [--target 0.05]
@@ -46,10 +48,10 @@ def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="moveint-bench-"))
     per_epoch = {}
     for backend in ("torch", "auto"):
-        cfg = TrainConfig(epochs=args.probe_epochs, gru_backend=backend)
+        cfg = TrainConfig(epochs=args.probe_epochs, gru_backend=backend, refit=False)
         _, rows = timed_run(args.dataset, tmp / f"probe-{backend}", cfg, args.data_dir)
         per_epoch[backend] = statistics.median(r["seconds"] for r in rows[1:] or rows)
-    total, rows = timed_run(args.dataset, tmp / "full", TrainConfig(epochs=args.epochs),
+    total, rows = timed_run(args.dataset, tmp / "full", TrainConfig(epochs=args.epochs, refit=False),
                             args.data_dir)
     reached = next((r for r in rows if r["val_error"] <= args.target), None)
     elapsed = 0.0

@@ -23,18 +23,18 @@ def _weights(run, name=ck.LAST):
 
 
 def test_fixed_seed_is_deterministic(tmp_path):
-    cfg = TrainConfig(epochs=2, seed=3)
+    cfg = TrainConfig(epochs=2, seed=3, refit=False)
     a = train("synthetic", tmp_path / "a", config=cfg, progress=False, tensorboard=False)
     b = train("synthetic", tmp_path / "b", config=cfg, progress=False, tensorboard=False)
     wa, wb = _weights(a), _weights(b)
     assert all(torch.equal(wa[k], wb[k]) for k in wa)
-    c = train("synthetic", tmp_path / "c", config=TrainConfig(epochs=2, seed=4), progress=False,
+    c = train("synthetic", tmp_path / "c", config=TrainConfig(epochs=2, seed=4, refit=False), progress=False,
               tensorboard=False)
     assert not torch.equal(_weights(c)["robot_decoder.4.weight"], wa["robot_decoder.4.weight"])
 
 
 def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch):
-    cfg = TrainConfig(epochs=4, seed=1)
+    cfg = TrainConfig(epochs=4, seed=1, refit=False)
     full = train("synthetic", tmp_path / "full", config=cfg, progress=False, tensorboard=False)
 
     real = trainer.validation_error
@@ -63,17 +63,34 @@ def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch):
 
 
 def test_validation_split_excludes_test_and_is_recorded(tmp_path):
-    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
-                tensorboard=False)
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1, refit=False),
+                progress=False, tensorboard=False)
     cfg = json.loads((run / ck.CONFIG).read_text())
     fit, val = cfg["splits"]["fit"], cfg["splits"]["val"]
     n_train = len(mds.load("synthetic", "train"))
     assert sorted(fit + val) == list(range(n_train)) and len(val) >= 4
 
 
+def test_refit_trains_on_all_training_trajectories_for_the_selected_epochs(tmp_path, monkeypatch):
+    # make the selection deterministic and visible: validation is best at epoch 2 of 5
+    fake = iter([5.0, 4.0, 1.0, 3.0, 2.0])
+    monkeypatch.setattr(trainer, "validation_error", lambda *a, **k: next(fake))
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=5, refit=True),
+                progress=False, tensorboard=False)
+    cfg = json.loads((run / ck.CONFIG).read_text())
+    n_train = len(mds.load("synthetic", "train"))
+    assert cfg["refit"]["epochs"] == 3 and cfg["splits"] == {"fit": list(range(n_train)), "val": []}
+    assert len(cfg["refit"]["selection_splits"]["val"]) >= 4
+    rows = [json.loads(line) for line in (run / ck.HISTORY).read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [0, 1, 2] and rows[-1]["val_error"] is None
+    w_best, w_last = _weights(run, ck.BEST), _weights(run)
+    assert all(torch.equal(w_best[k], w_last[k]) for k in w_best)  # final model = last epoch
+    assert ck.load_state(run / "select" / ck.STATE)["best_epoch"] == 2
+
+
 def test_wrong_dataset_is_refused(tmp_path):
-    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
-                tensorboard=False)
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1, refit=False),
+                progress=False, tensorboard=False)
     with pytest.raises(CheckpointError, match="trained on 'synthetic'"):
         evaluate(run, dataset="nuisi-hhi")
     with pytest.raises(CheckpointError, match="not found"):
@@ -91,8 +108,8 @@ def _constant_baseline(name, data_dir):
 
 @pytest.mark.realdata
 def test_short_real_training_beats_constant(tmp_path, data_dir):
-    run = train("nuisi-pepper", tmp_path / "np", config=TrainConfig(epochs=40), data_dir=data_dir,
-                progress=False, tensorboard=False)
+    run = train("nuisi-pepper", tmp_path / "np", config=TrainConfig(epochs=40, refit=False),
+                data_dir=data_dir, progress=False, tensorboard=False)
     ours = evaluate(run, data_dir=data_dir).scores
     const = _constant_baseline("nuisi-pepper", data_dir)
     for o, c in zip(ours, const, strict=True):

@@ -75,7 +75,8 @@ def _data_download(args: argparse.Namespace) -> None:
 def _train_config(args: argparse.Namespace):  # noqa: ANN202
     from moveint.training import TrainConfig
 
-    cfg = TrainConfig(epochs=args.epochs, seed=args.seed, device=args.device)
+    cfg = TrainConfig(epochs=args.epochs, seed=args.seed, device=args.device,
+                      refit=not args.no_refit)
     if args.patience is not None:
         cfg.patience = args.patience
     if args.lr is not None:
@@ -122,8 +123,18 @@ def _reproduce(args: argparse.Namespace) -> None:
     print(f"reproduce {args.dataset}: seeds {args.seeds}, {epochs} epochs, runs in "
           f"{Path(args.out) / args.dataset}")
     results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,
-                              args.jobs, device=args.device)
+                              args.jobs, device=args.device, refit=not args.no_refit)
     print(format_summary(args.dataset, results[0].unit, args.seeds, rows))
+
+
+def _compare(args: argparse.Namespace) -> None:
+    from moveint.evaluation.compare import compare, format_text, save
+
+    c = compare(args.dataset, args.methods, args.seeds, args.out, args.epochs, args.data_dir,
+                args.jobs)
+    print(format_text(c))
+    stem = Path(args.out) / args.dataset / "table2"
+    print("saved " + ", ".join(str(p) for p in save(c, stem)))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -157,6 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--patience", type=int, default=None,
                     help="early stopping: epochs without validation improvement")
     tr.add_argument("--device", default="cpu")
+    tr.add_argument("--no-refit", action="store_true",
+                    help="keep the model selected on the validation split instead of refitting "
+                         "on all training trajectories for the selected number of epochs")
     tr.add_argument("--no-eval", action="store_true", help="skip the test evaluation at the end")
     tr.set_defaults(func=_train)
 
@@ -176,7 +190,21 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="seeds trained in parallel (one CPU thread each)")
     rp.add_argument("--device", default="cpu")
+    rp.add_argument("--no-refit", action="store_true",
+                    help="evaluate the validation-selected models instead of the refits")
     rp.set_defaults(func=_reproduce)
+
+    from moveint.evaluation.compare import DEFAULT_METHODS
+
+    cp = sub.add_parser("compare", parents=[data_dir],
+                        help="Table II rows of every method for one dataset")
+    cp.add_argument("--dataset", required=True)
+    cp.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS))
+    cp.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    cp.add_argument("--epochs", type=int, default=400)
+    cp.add_argument("--out", default="runs", help="root of the run directories")
+    cp.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    cp.set_defaults(func=_compare)
     return p
 
 

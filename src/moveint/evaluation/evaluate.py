@@ -27,10 +27,12 @@ class EvalResult:
     unit: str
     scores: list[ActionScore]
     method: str = "moveint"
+    deviation: str = ""  # how the run departs from the published setup (config.json)
 
     def to_dict(self) -> dict:
-        return {"run": self.run, "method": self.method, "dataset": self.dataset, "split": self.split,
-                "unit": self.unit, "actions": [dataclasses.asdict(s) for s in self.scores]}
+        return {"run": self.run, "method": self.method, "dataset": self.dataset,
+                "split": self.split, "unit": self.unit, "deviation": self.deviation,
+                "actions": [dataclasses.asdict(s) for s in self.scores]}
 
 
 def score(ds: InteractionDataset, predictions: list[np.ndarray]) -> list[ActionScore]:
@@ -62,7 +64,7 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
                               f"({ds.info.input_dim}->{ds.info.target_dim})")
     preds = [p["robot"] for p in predict_dataset(predictor, ds)]
     result = EvalResult(str(run), name, split, ds.info.error_unit, score(ds, preds),
-                        cfg.get("method", "moveint"))
+                        cfg.get("method", "moveint"), cfg.get("deviation", ""))
     if save:
         save_result(result, run / f"eval_{split}")
     return result
@@ -89,4 +91,6 @@ def format_table(result: EvalResult) -> str:
         ratio = f"{s.mean / p[0]:.2f}" if p else "-"
         lines.append(f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
                      f"{s.windows:>9}")
+    if result.deviation:
+        lines.append(f"deviation from the published setup: {result.deviation}")
     return "\n".join(lines)

@@ -40,6 +40,10 @@ class TrainConfig:
     val_fraction: float = 0.15  # per action, of the training trajectories
     val_seed: int = 0  # fixed: every run and method validates on the same trajectories
     patience: int | None = None  # early stop after this many epochs without improvement
+    # refit: after selecting the epoch count on the validation split (run in <run>/select), train
+    # again from scratch on ALL training trajectories for that many epochs: the final model sees
+    # the data the paper trained on, and the selection never saw the test split.
+    refit: bool = True
     device: str = "cpu"
     num_threads: int = 1  # tiny matrices: one thread is fastest and leaves a core for a 2nd run
     lr_schedule: str = "constant"  # or "cosine": lr decays to lr_min_factor * lr at the end
@@ -51,16 +55,17 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        d = {"refit": False, **d}  # runs written before refit existed were single-phase
         return cls(**{k: v for k, v in d.items() if k in {f.name for f in dataclasses.fields(cls)}})
 
 
-def learning_rate(config: TrainConfig, epoch: int) -> float:
-    """Learning rate of ``epoch`` (a pure function of it, so resuming needs no scheduler state)."""
+def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
+    """Learning rate of ``epoch`` of ``total`` (a pure function: resuming needs no scheduler state)."""
     if config.lr_schedule == "constant":
         return config.lr
     if config.lr_schedule == "cosine":
         m = config.lr_min_factor
-        return config.lr * (m + (1 - m) * 0.5 * (1 + math.cos(math.pi * epoch / config.epochs)))
+        return config.lr * (m + (1 - m) * 0.5 * (1 + math.cos(math.pi * epoch / total)))
     raise ValueError(f"unknown lr_schedule '{config.lr_schedule}' (constant or cosine)")
 
 
@@ -146,7 +151,34 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise RuntimeError("--device cuda was given but no CUDA device is available")
 
+    if not (run / ck.CONFIG).exists():
+        run.mkdir(parents=True, exist_ok=True)
+        ck.save_json(run / ck.CONFIG, {
+            "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
+            "model": model.to_dict(),
+            "train": config.to_dict(), "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
+                         "python": platform.python_version()}})
+        (run / ck.HISTORY).unlink(missing_ok=True)
+    n_epochs = config.epochs
     fit, val = split_validation(ds, config.val_fraction, config.val_seed)
+    if config.refit:
+        select = train(ds, run / "select", model=model, resume=True, progress=progress,
+                       tensorboard=tensorboard,
+                       config=dataclasses.replace(config, refit=False))
+        n_epochs = ck.load_state(select / ck.STATE)["best_epoch"] + 1
+        fit, val = ds, ds.subset([], "val")
+        saved = ck.load_json(run / ck.CONFIG)
+        if "refit" not in saved:
+            saved["refit"] = {"selection_run": "select", "epochs": n_epochs,
+                              "selection_splits": ck.load_json(select / ck.CONFIG)["splits"]}
+            saved["splits"] = {"fit": [t.index for t in fit], "val": []}
+            ck.save_json(run / ck.CONFIG, saved)
+    else:
+        saved = ck.load_json(run / ck.CONFIG)
+        if "splits" not in saved:
+            saved["splits"] = {"fit": [t.index for t in fit], "val": [t.index for t in val]}
+            ck.save_json(run / ck.CONFIG, saved)
     torch.manual_seed(config.seed)
     net = MoVEInt(model).to(device)
     net.human_encoder.human_rnn.backend = config.gru_backend
@@ -162,33 +194,22 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         stale = state["stale"]
         if state.get("finished"):
             return run
-    else:
-        run.mkdir(parents=True, exist_ok=True)
-        ck.save_json(run / ck.CONFIG, {
-            "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
-            "model": model.to_dict(),
-            "train": config.to_dict(), "data": {"file": ds.info.file, "sha256": ds.info.sha256},
-            "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
-            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
-                         "python": platform.python_version()}})
-        (run / ck.HISTORY).unlink(missing_ok=True)
-
     fit_data, val_data = to_tensors(fit, device), to_tensors(val, device)
     log = _Log(run, tensorboard)
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=config.epochs, initial=start, desc=f"train {ds.name}", unit="ep")
+        bar = tqdm(total=n_epochs, initial=start, desc=f"train {ds.name}", unit="ep")
     gen = torch.Generator(device=device)
     net.train()
     try:
-        for epoch in range(start, config.epochs):
+        for epoch in range(start, n_epochs):
             t_epoch = time.perf_counter()
             order = np.random.default_rng(epoch_seed(config.seed, epoch, 0)).permutation(len(fit))
             gen.manual_seed(epoch_seed(config.seed, epoch, 1))
             for group in opt.param_groups:
-                group["lr"] = learning_rate(config, epoch)
+                group["lr"] = learning_rate(config, epoch, n_epochs)
             sums = np.zeros(5)
             for i in order:
                 x, y = fit_data[i]
@@ -199,16 +220,17 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                 sums += [t.item() for t in terms]
             terms_mean = dict(zip(("loss", "recon_vae", "recon_bc", "kl", "sep"),
                                   (sums / len(order)).tolist(), strict=True))
-            val_err = validation_error(net, val, val_data) if len(val) else terms_mean["loss"]
-            improved = val_err < best
-            if improved:
+            # without a validation split (the refit phase) the last epoch is the model
+            val_err = validation_error(net, val, val_data) if len(val) else math.nan
+            if val_err < best or not len(val):
                 best, best_epoch, stale = val_err, epoch, 0
                 ck.save_weights(run / ck.BEST, net.state_dict(), {"epoch": str(epoch)})
             else:
                 stale += 1
             stop = config.patience is not None and stale >= config.patience
-            finished = stop or epoch == config.epochs - 1
-            row = {"epoch": epoch, **terms_mean, "val_error": val_err, "best_epoch": best_epoch,
+            finished = stop or epoch == n_epochs - 1
+            row = {"epoch": epoch, **terms_mean, "val_error": val_err if len(val) else None,
+                   "best_epoch": best_epoch,
                    "seconds": time.perf_counter() - t_epoch}
             with open(run / ck.HISTORY, "a") as f:
                 f.write(json.dumps(row) + "\n")

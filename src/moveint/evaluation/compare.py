@@ -1,0 +1,132 @@
+"""Table II for one dataset: every method's mean ± std across seeds per action, beside the paper.
+
+All methods share the data pipeline and the PROTOCOL.md §3 measure; each seed's per-action
+mean enters the mean ± std (no per-action best-seed picking).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from moveint.datasets import info as dataset_info
+from moveint.evaluation.paper import paper_value
+from moveint.evaluation.reproduce import SeedSummary, reproduce
+
+DEFAULT_METHODS = ("moveint", "mild", "buetepage", "hmm-gmr")
+PAPER_NAMES = {"moveint": "MoVEInt", "mild": "MILD", "buetepage": "Bütepage et al.",
+               "hmm-gmr": "HMM-GMR"}
+
+
+@dataclass
+class Comparison:
+    dataset: str
+    unit: str
+    seeds: list[int]
+    rows: dict[str, list[SeedSummary]]  # method -> per action
+    notes: dict[str, str]  # method -> deviations from the published setup
+
+    def to_dict(self) -> dict:
+        return {"dataset": self.dataset, "unit": self.unit, "seeds": self.seeds,
+                "notes": self.notes,
+                "methods": {m: [asdict(r) for r in rows] for m, rows in self.rows.items()}}
+
+
+def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | None = None,
+            root: str | os.PathLike = "runs", epochs: int = 400,
+            data_dir: str | os.PathLike | None = None, jobs: int = 1,
+            log=print) -> Comparison:  # noqa: ANN001
+    """Train what is missing (re-using finished runs), evaluate every seed, summarise."""
+    methods = list(methods or DEFAULT_METHODS)
+    seeds = list(seeds if seeds is not None else [0, 1, 2])
+    rows, notes, unit = {}, {}, dataset_info(dataset).error_unit
+    for m in methods:
+        log(f"[{m}]")
+        results, summary = reproduce(dataset, seeds, root, epochs, data_dir, jobs, method=m,
+                                     log=log)
+        rows[m] = summary
+        dev = {r.deviation for r in results if getattr(r, "deviation", "")}
+        if dev:
+            notes[m] = "; ".join(sorted(dev))
+    return Comparison(dataset, unit, seeds, rows, notes)
+
+
+def _cell(r: SeedSummary) -> str:
+    return f"{r.mean:.3f} ± {r.std:.3f}"
+
+
+def _paper(dataset: str, action: str, method: str) -> str:
+    p = paper_value(dataset, action, method)
+    return f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
+
+
+def format_text(c: Comparison) -> str:
+    actions = [r.action for r in next(iter(c.rows.values()))]
+    lines = [f"Table II, {c.dataset} ({c.unit}); test split; mean ± std across seeds "
+             f"{' '.join(map(str, c.seeds))} of the per-seed means; [paper]"]
+    head = f"{'action':<20}" + "".join(f"{PAPER_NAMES.get(m, m):>34}" for m in c.rows)
+    lines.append(head)
+    for i, a in enumerate(actions):
+        cells = "".join(f"{_cell(rows[i]) + ' [' + _paper(c.dataset, a, m) + ']':>34}"
+                        for m, rows in c.rows.items())
+        lines.append(f"{a:<20}{cells}")
+    for m, n in c.notes.items():
+        lines.append(f"note ({m}): {n}")
+    return "\n".join(lines)
+
+
+def format_markdown(c: Comparison) -> str:
+    actions = [r.action for r in next(iter(c.rows.values()))]
+    ms = list(c.rows)
+    out = [f"**{c.dataset}** ({c.unit}), seeds {', '.join(map(str, c.seeds))}: ours (paper)", "",
+           "| action | " + " | ".join(PAPER_NAMES.get(m, m) for m in ms) + " |",
+           "|---|" + "---|" * len(ms)]
+    for i, a in enumerate(actions):
+        out.append(f"| {a} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c.dataset, a, m)})"
+                                            for m in ms) + " |")
+    out += [""] + [f"- {m}: {n}" for m, n in c.notes.items()]
+    return "\n".join(out) + "\n"
+
+
+def format_latex(c: Comparison) -> str:
+    """The paper's Table II layout: one row per action, one column per method, best in bold."""
+    actions = [r.action for r in next(iter(c.rows.values()))]
+    ms = list(c.rows)
+    lines = [r"\begin{tabular}{|c|c|" + "c|" * len(ms) + "}", r"\hline",
+             "Dataset & Action & " + " & ".join(PAPER_NAMES.get(m, m).replace("ü", r"\"u")
+                                                for m in ms) + r" \\ \hline"]
+    for i, a in enumerate(actions):
+        best = min(ms, key=lambda m: c.rows[m][i].mean)
+        cells = []
+        for m in ms:
+            txt = f"{c.rows[m][i].mean:.3f} $\\pm$ {c.rows[m][i].std:.3f}"
+            cells.append(rf"\textbf{{{txt}}}" if m == best else txt)
+        unit = "cm" if "x100" in c.unit else "rad"  # the paper's row labels
+        first = rf"\multirow{{{len(actions)}}}{{*}}{{{c.dataset} ({unit})}}" if i == 0 else ""
+        end = r" \\ \hline" if i == len(actions) - 1 else rf" \\ \cline{{2-{len(ms) + 2}}}"
+        lines.append(f"{first} & {a} & " + " & ".join(cells) + end)
+    lines.append(r"\end{tabular}")
+    return "\n".join(lines) + "\n"
+
+
+def save(c: Comparison, stem: str | os.PathLike) -> list[Path]:
+    """Write ``stem``.json / .csv / .md / .tex; returns the paths."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    paths = [stem.with_suffix(s) for s in (".json", ".csv", ".md", ".tex")]
+    paths[0].write_text(json.dumps(c.to_dict(), indent=2) + "\n")
+    with open(paths[1], "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["dataset", "method", "action", "mean", "std", "per_seed", "paper_mean",
+                    "paper_std", "unit"])
+        for m, rows in c.rows.items():
+            for r in rows:
+                p = paper_value(c.dataset, r.action, m) or (None, None)
+                w.writerow([c.dataset, m, r.action, f"{r.mean:.6g}", f"{r.std:.6g}",
+                            " ".join(f"{v:.6g}" for v in r.per_seed), p[0], p[1], c.unit])
+    paths[2].write_text(format_markdown(c))
+    paths[3].write_text(format_latex(c))
+    return paths
