@@ -33,8 +33,9 @@ def test_fixed_seed_is_deterministic(tmp_path):
     assert not torch.equal(_weights(c)["robot_decoder.4.weight"], wa["robot_decoder.4.weight"])
 
 
-def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch):
-    cfg = TrainConfig(epochs=4, seed=1, refit=False)
+@pytest.mark.parametrize("ema", [None, 0.99])
+def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch, ema):
+    cfg = TrainConfig(epochs=4, seed=1, refit=False, ema_decay=ema)
     full = train("synthetic", tmp_path / "full", config=cfg, progress=False, tensorboard=False)
 
     real = trainer.validation_error
@@ -63,7 +64,7 @@ def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch):
 
 
 def test_validation_split_excludes_test_and_is_recorded(tmp_path):
-    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1, refit=False),
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1),
                 progress=False, tensorboard=False)
     cfg = json.loads((run / ck.CONFIG).read_text())
     fit, val = cfg["splits"]["fit"], cfg["splits"]["val"]
@@ -89,7 +90,7 @@ def test_refit_trains_on_all_training_trajectories_for_the_selected_epochs(tmp_p
 
 
 def test_wrong_dataset_is_refused(tmp_path):
-    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1, refit=False),
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1),
                 progress=False, tensorboard=False)
     with pytest.raises(CheckpointError, match="trained on 'synthetic'"):
         evaluate(run, dataset="nuisi-hhi")

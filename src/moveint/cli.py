@@ -76,7 +76,7 @@ def _train_config(args: argparse.Namespace):  # noqa: ANN202
     from moveint.training import TrainConfig
 
     cfg = TrainConfig(epochs=args.epochs, seed=args.seed, device=args.device,
-                      refit=not args.no_refit)
+                      refit=args.refit)
     if args.patience is not None:
         cfg.patience = args.patience
     if args.lr is not None:
@@ -123,7 +123,7 @@ def _reproduce(args: argparse.Namespace) -> None:
     print(f"reproduce {args.dataset}: seeds {args.seeds}, {epochs} epochs, runs in "
           f"{Path(args.out) / args.dataset}")
     results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,
-                              args.jobs, device=args.device, refit=not args.no_refit)
+                              args.jobs, device=args.device, refit=args.refit)
     print(format_summary(args.dataset, results[0].unit, args.seeds, rows))
 
 
@@ -168,9 +168,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--patience", type=int, default=None,
                     help="early stopping: epochs without validation improvement")
     tr.add_argument("--device", default="cpu")
-    tr.add_argument("--no-refit", action="store_true",
-                    help="keep the model selected on the validation split instead of refitting "
-                         "on all training trajectories for the selected number of epochs")
+    tr.add_argument("--refit", action="store_true",
+                    help="after selecting the epoch count on the validation split, retrain on all "
+                         "training trajectories for that many epochs (twice the time)")
     tr.add_argument("--no-eval", action="store_true", help="skip the test evaluation at the end")
     tr.set_defaults(func=_train)
 
@@ -190,8 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                     help="seeds trained in parallel (one CPU thread each)")
     rp.add_argument("--device", default="cpu")
-    rp.add_argument("--no-refit", action="store_true",
-                    help="evaluate the validation-selected models instead of the refits")
+    rp.add_argument("--refit", action="store_true",
+                    help="refit each seed on all training trajectories (see `train --refit`)")
     rp.set_defaults(func=_reproduce)
 
     from moveint.evaluation.compare import DEFAULT_METHODS

@@ -41,11 +41,14 @@ class TrainConfig:
     val_seed: int = 0  # fixed: every run and method validates on the same trajectories
     patience: int | None = None  # early stop after this many epochs without improvement
     # refit: after selecting the epoch count on the validation split (run in <run>/select), train
-    # again from scratch on ALL training trajectories for that many epochs: the final model sees
-    # the data the paper trained on, and the selection never saw the test split.
-    refit: bool = True
+    # again from scratch on ALL training trajectories for that many epochs. Off by default: the
+    # final model is then the validation-selected one (see docs/reproduction.md for both).
+    refit: bool = False
     device: str = "cpu"
     num_threads: int = 1  # tiny matrices: one thread is fastest and leaves a core for a 2nd run
+    # exponential moving average of the weights (per optimizer step); validation, selection and
+    # the saved model use the averaged weights. None: off.
+    ema_decay: float | None = None
     lr_schedule: str = "constant"  # or "cosine": lr decays to lr_min_factor * lr at the end
     lr_min_factor: float = 0.05
     gru_backend: str = "auto"  # FastGRU kernels: auto (numba, else numpy) or torch (nn.GRU ops)
@@ -185,11 +188,18 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     # fused: one kernel for all parameters; ~15% faster steps for this many small tensors
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay,
                             fused=True)
+    ema = None
+    if config.ema_decay is not None:
+        from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+        ema = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay))
     start, best, best_epoch, stale = 0, math.inf, -1, 0
     if (run / ck.STATE).exists():
         state = ck.load_state(run / ck.STATE)
         net.load_state_dict(ck.load_weights(run / ck.LAST))
         opt.load_state_dict(state["optimizer"])
+        if ema is not None:
+            ema.load_state_dict(state["ema"])
         start, best, best_epoch = state["epoch"] + 1, state["best"], state["best_epoch"]
         stale = state["stale"]
         if state.get("finished"):
@@ -217,14 +227,17 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                 opt.zero_grad(set_to_none=True)
                 terms.total.backward()
                 opt.step()
+                if ema is not None:
+                    ema.update_parameters(net)
                 sums += [t.item() for t in terms]
             terms_mean = dict(zip(("loss", "recon_vae", "recon_bc", "kl", "sep"),
                                   (sums / len(order)).tolist(), strict=True))
             # without a validation split (the refit phase) the last epoch is the model
-            val_err = validation_error(net, val, val_data) if len(val) else math.nan
+            model_out = net if ema is None else ema.module
+            val_err = validation_error(model_out, val, val_data) if len(val) else math.nan
             if val_err < best or not len(val):
                 best, best_epoch, stale = val_err, epoch, 0
-                ck.save_weights(run / ck.BEST, net.state_dict(), {"epoch": str(epoch)})
+                ck.save_weights(run / ck.BEST, model_out.state_dict(), {"epoch": str(epoch)})
             else:
                 stale += 1
             stop = config.patience is not None and stale >= config.patience
@@ -236,6 +249,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                 f.write(json.dumps(row) + "\n")
             ck.save_weights(run / ck.LAST, net.state_dict(), {"epoch": str(epoch)})
             ck.save_state(run / ck.STATE, {"optimizer": opt.state_dict(), "epoch": epoch,
+                                           "ema": None if ema is None else ema.state_dict(),
                                            "best": best, "best_epoch": best_epoch,
                                            "stale": stale, "finished": finished})
             log.scalars(epoch, {f"train/{k}": v for k, v in terms_mean.items()}
