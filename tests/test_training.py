@@ -151,3 +151,21 @@ def test_console_script_installed(tmp_path):
     res = subprocess.run([sys.executable, "-m", "moveint.cli", "data", "info", "nuisi-pepr"],
                          capture_output=True, text=True, timeout=120)
     assert res.returncode == 2 and "Did you mean 'nuisi-pepper'" in res.stderr
+
+
+def test_initialise_from_another_run_copies_matching_weights(tmp_path):
+    from moveint.models import MoVEInt, MoVEIntConfig
+
+    src = train("synthetic", tmp_path / "hhi", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    torch.manual_seed(123)
+    net = MoVEInt(MoVEIntConfig(90, 20))  # a Pepper-sized robot side: first/last layers differ
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    taken = trainer.initialise_from(net, src)
+    w = _weights(src, ck.BEST)
+    assert "human_encoder.human_rnn.weight_hh_l0" in taken and "robot_decoder.2.weight" in taken
+    assert "robot_encoder.0.weight" not in taken and "robot_decoder.4.weight" not in taken
+    for k, v in net.state_dict().items():
+        assert torch.equal(v, w[k] if k in taken else before[k]), k
+    with pytest.raises(CheckpointError, match="no human-encoder weights"):
+        trainer.initialise_from(MoVEInt(MoVEIntConfig(45, 20)), src)

@@ -205,6 +205,10 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", default="runs", help="root of the run directories")
     cp.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     cp.set_defaults(func=_compare)
+
+    from moveint.runtime.commands import add_commands as runtime_commands
+
+    runtime_commands(sub, data_dir)
     return p
 
 

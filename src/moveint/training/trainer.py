@@ -51,6 +51,10 @@ class TrainConfig:
     ema_decay: float | None = None
     lr_schedule: str = "constant"  # or "cosine": lr decays to lr_min_factor * lr at the end
     lr_min_factor: float = 0.05
+    # initialise from another run's weights where names and shapes match (e.g. the human MDN and
+    # the inner robot layers of a nuisi-hhi run for nuisi-pepper, as the paper initialised across
+    # datasets); None: random initialisation
+    init_from: str | None = None
     gru_backend: str = "auto"  # FastGRU kernels: auto (numba, else numpy) or torch (nn.GRU ops)
 
     def to_dict(self) -> dict[str, Any]:
@@ -70,6 +74,21 @@ def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
         m = config.lr_min_factor
         return config.lr * (m + (1 - m) * 0.5 * (1 + math.cos(math.pi * epoch / total)))
     raise ValueError(f"unknown lr_schedule '{config.lr_schedule}' (constant or cosine)")
+
+
+def initialise_from(net: MoVEInt, source: Path) -> list[str]:
+    """Copy the weights of run ``source`` whose names and shapes match; returns their names.
+
+    The source must have been trained on training trajectories only (no test data).
+    """
+    weights = ck.load_weights(source / ck.BEST)
+    own = net.state_dict()
+    taken = [k for k, v in weights.items() if k in own and own[k].shape == v.shape]
+    if "human_encoder.human_encoder.0.weight" not in taken:
+        raise CheckpointError(f"{source}: no human-encoder weights of matching shape to "
+                              "initialise from: its human input size differs from this model's")
+    net.load_state_dict({**own, **{k: weights[k] for k in taken}})
+    return taken
 
 
 def epoch_seed(seed: int, epoch: int, stream: int) -> int:
@@ -185,6 +204,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     torch.manual_seed(config.seed)
     net = MoVEInt(model).to(device)
     net.human_encoder.human_rnn.backend = config.gru_backend
+    if config.init_from is not None:
+        initialise_from(net, Path(config.init_from))
     # fused: one kernel for all parameters; ~15% faster steps for this many small tensors
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay,
                             fused=True)

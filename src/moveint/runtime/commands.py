@@ -1,0 +1,80 @@
+"""CLI subcommands of the runtime: ``play``, ``import-checkpoint``, ``export``.
+
+Wired into ``moveint.cli.build_parser`` with ``add_commands(sub, data_dir)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from moveint.errors import CheckpointError
+
+
+def _play(args: argparse.Namespace) -> None:
+    from moveint.runtime.play import play
+
+    report = play(args.run_dir, args.dataset, args.trajectory, args.split, args.data_dir,
+                  args.backend, args.feed)
+    print(report.format())
+
+
+def _import(args: argparse.Namespace) -> None:
+    from moveint.runtime.original import import_checkpoint
+    from moveint.training import checkpoint as ck
+
+    run = import_checkpoint(args.checkpoint, args.dataset, args.out, force=args.force)
+    cfg = ck.load_json(run / ck.CONFIG)
+    m = cfg["model"]
+    print(f"imported {args.checkpoint} -> {run} ({cfg['dataset']}: {m['input_dim']} -> "
+          f"{m['target_dim']}, hidden {m['hidden']}, latent {m['latent_dim']}, "
+          f"{m['num_components']} components, activation {m['activation']}, epoch "
+          f"{cfg['imported']['epoch']})")
+    print(f"next: moveint evaluate {run}  |  moveint play {run} --trajectory 0")
+
+
+def _export(args: argparse.Namespace) -> None:
+    from moveint.runtime.export import export_onnx
+
+    if args.format != "onnx":
+        raise CheckpointError(f"unknown export format '{args.format}' (supported: onnx)")
+    path = export_onnx(args.run_dir, args.out, check=not args.no_check)
+    print(f"wrote {path}: one reactive step (inputs window, h; outputs command, robot, alpha, "
+          f"components, h_new){'' if args.no_check else '; onnxruntime matches PyTorch'}")
+    print(f"use it: ReactivePolicy.from_run({str(args.run_dir)!r}, backend='onnx'"
+          f"{'' if args.out is None else f', onnx_path={str(path)!r}'})")
+
+
+def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.ArgumentParser
+                 ) -> None:
+    """Add ``play``, ``import-checkpoint`` and ``export`` to the ``moveint`` subparsers."""
+    from moveint.runtime.policy import BACKENDS
+
+    pl = sub.add_parser("play", parents=[data_dir_parent],
+                        help="stream a recorded trajectory through the reactive policy")
+    pl.add_argument("run_dir")
+    pl.add_argument("--dataset", default=None, help="default: the run's dataset")
+    pl.add_argument("--trajectory", type=int, default=0, help="index within the split")
+    pl.add_argument("--split", default="test", choices=["train", "test"])
+    pl.add_argument("--backend", default="auto", choices=list(BACKENDS))
+    pl.add_argument("--feed", default="auto", choices=["auto", "model", "source"],
+                    help="stream the preprocessed frames ('model' rate) or the upstream "
+                         "recording ('source', e.g. 100 Hz, resampled online); auto: source "
+                         "when the rates differ")
+    pl.set_defaults(func=_play)
+
+    im = sub.add_parser("import-checkpoint",
+                        help="convert a checkpoint of the original MoVEInt code to a run dir")
+    im.add_argument("checkpoint", metavar="ORIGINAL.pth")
+    im.add_argument("--dataset", default=None,
+                    help="dataset it was trained on (default: from the checkpoint's args)")
+    im.add_argument("--out", required=True, help="new run directory")
+    im.add_argument("--force", action="store_true", help="overwrite an existing run directory")
+    im.set_defaults(func=_import)
+
+    ex = sub.add_parser("export", help="export one reactive step (ONNX) for onnxruntime")
+    ex.add_argument("run_dir")
+    ex.add_argument("--format", default="onnx", choices=["onnx"])
+    ex.add_argument("--out", default=None, help="default: RUN_DIR/model.onnx")
+    ex.add_argument("--no-check", action="store_true",
+                    help="skip the onnxruntime-vs-PyTorch check after writing")
+    ex.set_defaults(func=_export)

@@ -1,0 +1,180 @@
+"""What a stream of observations must look like for a dataset: layout, rates, velocity units.
+
+Training features (PROTOCOL.md §2) use velocity = first difference in *per-frame* units of one
+specific rate, which is not always the model's rate:
+
+=================  ==========  ==============  ================================================
+dataset            model rate  velocity rate   how the training velocity was made
+=================  ==========  ==============  ================================================
+nuisi-*            30 Hz       30 Hz           difference of consecutive 30 Hz frames
+buetepage-hhi /    20 Hz       20 Hz           positions resampled 100 -> 20 Hz, then differenced
+buetepage-pepper
+buetepage-yumi     20 Hz       100 Hz          differenced at 100 Hz, then [pos, vel] resampled
+handover-hhi       30 Hz       30 Hz           every 4th 120 Hz frame, then differenced
+synthetic          30 Hz       30 Hz           as NuiSI
+=================  ==========  ==============  ================================================
+
+``RateConvention`` turns this into what the runtime does for a given input rate (see
+``docs/runtime.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from moveint.datasets.base import DatasetInfo
+from moveint.datasets.retarget import PEPPER_JOINTS
+from moveint.errors import DataError
+
+# Datasets whose velocities were taken at the recording rate, *before* resampling.
+VELOCITY_BEFORE_RESAMPLING = frozenset({"buetepage-yumi"})
+
+# Pepper's right-arm joint limits (rad), in the order of PEPPER_JOINTS (Aldebaran/SoftBank
+# Pepper joint table): RShoulderPitch, RShoulderRoll, RElbowYaw, RElbowRoll.
+PEPPER_RIGHT_ARM_LIMITS: dict[str, tuple[float, float]] = {
+    "RShoulderPitch": (-2.0857, 2.0857),
+    "RShoulderRoll": (-1.5620, -0.0087),
+    "RElbowYaw": (-2.0857, 2.0857),
+    "RElbowRoll": (0.0087, 1.5620),
+}
+
+
+class ObservationError(DataError):
+    """An observation does not have the layout the policy was trained on."""
+
+
+@dataclass(frozen=True)
+class RateConvention:
+    """How frames fed at ``input_rate`` become the model's ``[pos, vel]`` frames.
+
+    * ``velocity_stage == "model"``: positions are resampled to ``model_rate`` (identity when the
+      rates are equal), velocity is their first difference there (exactly the training features).
+    * ``velocity_stage == "input"`` (HRI-Yumi): velocity is the first difference at
+      ``input_rate`` times ``velocity_scale = input_rate / velocity_rate`` (per-frame units of
+      the 100 Hz recording), then ``[pos, vel]`` are resampled to ``model_rate``. Exact at
+      ``input_rate = 100``; at 20 Hz the scaled 20 Hz difference approximates it.
+    """
+
+    model_rate: float
+    velocity_rate: float
+    velocity_stage: str  # "model" | "input"
+    input_rate: float
+    # Resampling step in input frames per model frame: model frame i sits at input time
+    # i * num / den (linear interpolation between input frames, as transforms.resample).
+    step_num: int
+    step_den: int
+
+    @property
+    def step(self) -> float:
+        return self.step_num / self.step_den
+
+    @property
+    def velocity_scale(self) -> float:
+        """Factor applied to a first difference taken at the velocity stage's rate."""
+        rate = self.input_rate if self.velocity_stage == "input" else self.model_rate
+        return rate / self.velocity_rate
+
+    @property
+    def resampling(self) -> bool:
+        return self.step_num != self.step_den
+
+    def describe(self) -> str:
+        rs = self.resampling
+        if self.velocity_stage == "input":
+            stage = (f"velocity = first difference at the input rate x {self.velocity_scale:g} "
+                     f"({self.velocity_rate:g} Hz per-frame units)"
+                     + (", then [pos, vel] resampled" if rs else ""))
+        else:
+            stage = ("positions resampled, then " if rs else "") + \
+                "velocity = first difference at the model rate"
+        return (f"input {self.input_rate:g} Hz -> model {self.model_rate:g} Hz (step "
+                f"{self.step:g} input frames); {stage}")
+
+
+def velocity_rate(info: DatasetInfo) -> float:
+    """The rate whose per-frame differences the training velocities are (table above)."""
+    return info.source_rate if info.name in VELOCITY_BEFORE_RESAMPLING else info.sample_rate
+
+
+def rate_convention(info: DatasetInfo, input_rate: float | None = None,
+                    resample_step: float | tuple[int, int] | None = None) -> RateConvention:
+    """The convention for frames fed at ``input_rate`` Hz (default: the model's rate).
+
+    ``resample_step`` overrides the input frames per model frame; ``(T - 1, floor(f T) - 1)``
+    reproduces the offline resampling of a recorded trajectory of T frames exactly (see
+    ``offline_resample_step``).
+    """
+    model_rate = float(info.sample_rate)
+    rate = model_rate if input_rate is None else float(input_rate)
+    if not math.isfinite(rate) or rate <= 0:
+        raise ValueError(f"input_rate must be a positive frame rate in Hz, got {input_rate!r}")
+    if resample_step is None:
+        frac = Fraction(rate / model_rate).limit_denominator(10_000)
+        num, den = frac.numerator, frac.denominator
+    elif isinstance(resample_step, tuple):
+        num, den = int(resample_step[0]), int(resample_step[1])
+    else:
+        frac = Fraction(float(resample_step)).limit_denominator(1_000_000)
+        num, den = frac.numerator, frac.denominator
+    if den <= 0 or num < den:
+        raise ValueError(
+            f"{info.name}: input at {rate:g} Hz is slower than the model's {model_rate:g} Hz "
+            f"(step {num}/{den} < 1); feed frames at {model_rate:g} Hz or faster (e.g. "
+            f"{info.source_rate:g} Hz, the recording rate)")
+    stage = "input" if info.name in VELOCITY_BEFORE_RESAMPLING else "model"
+    return RateConvention(model_rate, velocity_rate(info), stage, rate, num, den)
+
+
+def offline_resample_step(source_frames: int, factor: float) -> tuple[int, int]:
+    """Resampling step of ``transforms.resample`` for a ``source_frames`` recording: (T-1, n-1)."""
+    n = int(np.floor(factor * source_frames))
+    if n < 2:
+        raise ValueError(f"{source_frames} frames resample to {n} < 2 frames")
+    return source_frames - 1, n - 1
+
+
+def position_layout(info: DatasetInfo) -> tuple[str, ...]:
+    """The observation layout: the position columns of the human's per-frame features."""
+    half = len(info.human_layout) // 2
+    pos = info.human_layout[:half]
+    if any(".v" in name for name in pos) or len(info.human_layout) != 2 * half:
+        raise DataError(f"{info.name}: human layout {info.human_layout} is not [pos, vel]")
+    return pos
+
+
+def default_limits(info: DatasetInfo) -> tuple[np.ndarray, np.ndarray] | None:
+    """Joint limits (lower, upper) per robot feature: Pepper's table for Pepper datasets."""
+    if tuple(info.robot_layout) == PEPPER_JOINTS:
+        lo = np.array([PEPPER_RIGHT_ARM_LIMITS[j][0] for j in PEPPER_JOINTS])
+        hi = np.array([PEPPER_RIGHT_ARM_LIMITS[j][1] for j in PEPPER_JOINTS])
+        return lo, hi
+    return None
+
+
+def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndarray] | None:
+    """``None`` / ``"default"`` / ``{joint: (lo, hi)}`` / ``(lo_array, hi_array)`` -> arrays."""
+    names = tuple(info.robot_layout)
+    if limits is None:
+        return None
+    if isinstance(limits, str):
+        if limits != "default":
+            raise ValueError(f"limits={limits!r}: use 'default', None, a dict or (lo, hi)")
+        return default_limits(info)
+    if isinstance(limits, dict):
+        unknown = sorted(set(limits) - set(names))
+        if unknown:
+            raise ValueError(f"limits for unknown joints {unknown}; {info.name} commands "
+                             f"{', '.join(names)}")
+        lo = np.array([limits.get(n, (-np.inf, np.inf))[0] for n in names], dtype=np.float64)
+        hi = np.array([limits.get(n, (-np.inf, np.inf))[1] for n in names], dtype=np.float64)
+    else:
+        lo_, hi_ = limits  # type: ignore[misc]
+        lo = np.broadcast_to(np.asarray(lo_, np.float64), (len(names),)).copy()
+        hi = np.broadcast_to(np.asarray(hi_, np.float64), (len(names),)).copy()
+    if np.any(lo > hi):
+        raise ValueError(f"joint limits with lower > upper: {lo} > {hi}")
+    return lo, hi

@@ -1,0 +1,180 @@
+"""Export one reactive step to ONNX and run it with onnxruntime (no PyTorch at run time).
+
+Graph: inputs ``window`` (I,) float32 — w human frames ``[pos, vel]`` concatenated frame after
+frame — and ``h`` (H,) float32, the GRU state (zeros at the start of an interaction); outputs
+``command`` (R,), ``robot`` (w, R), ``alpha`` (N,), ``components`` (N, w, R), ``h_new`` (H,).
+The model's metadata (``metadata_props``) records the dataset, layout, rates and the sha256 of
+the weights it was exported from, so a stale export is detected.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import io
+import json
+import logging
+import os
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from moveint.errors import CheckpointError
+from moveint.runtime.weights import WEIGHTS, read_config
+
+ONNX_FILE = "model.onnx"
+INPUTS = ("window", "h")
+OUTPUTS = ("command", "robot", "alpha", "components", "h_new")
+OPSET = 18
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _need(module: str, pip_name: str) -> Any:
+    try:
+        return __import__(module)
+    except ImportError as exc:
+        raise CheckpointError(f"ONNX {'export' if module != 'onnxruntime' else 'runtime'} "
+                              f"needs the '{pip_name}' package: pip install {pip_name}") from exc
+
+
+def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
+                check: bool = True) -> Path:
+    """Write the run's one-step model to ``out`` (default ``RUN_DIR/model.onnx``); returns it.
+
+    With ``check`` (and onnxruntime installed) the file is run once against PyTorch on a random
+    window and state; a mismatch above 1e-4 raises.
+    """
+    import torch
+
+    from moveint.datasets import registry
+    from moveint.runtime.conventions import velocity_rate
+    from moveint.runtime.torch_step import StepModule
+    from moveint.training.moveint_method import load_model
+
+    onnx = _need("onnx", "onnx")
+    _need("onnxscript", "onnxscript")
+    run = Path(run_dir)
+    model, cfg = load_model(run)
+    step = StepModule(model).eval()
+    mc = model.cfg
+    H = mc.num_components * mc.latent_dim
+    gen = torch.Generator().manual_seed(0)
+    x, h = torch.randn(mc.input_dim, generator=gen), torch.randn(H, generator=gen) * 0.5
+    dest = Path(out) if out is not None else run / ONNX_FILE
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(dest.name + ".tmp")
+    quiet = io.StringIO()
+    logger = logging.getLogger("torch.onnx")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings(), contextlib.redirect_stdout(quiet):
+            warnings.simplefilter("ignore")
+            torch.onnx.export(step, (x, h), str(tmp), dynamo=True, external_data=False,
+                              input_names=list(INPUTS), output_names=list(OUTPUTS),
+                              opset_version=OPSET, verbose=False)
+    except Exception as exc:
+        tmp.unlink(missing_ok=True)
+        raise CheckpointError(f"{run}: ONNX export failed ({type(exc).__name__}: {exc})") from exc
+    finally:
+        logger.setLevel(level)
+    info = registry.info(cfg["dataset"])
+    meta = {
+        "moveint.dataset": cfg["dataset"],
+        "moveint.window": str(mc.window),
+        "moveint.input_dim": str(mc.input_dim),
+        "moveint.target_dim": str(mc.target_dim),
+        "moveint.hidden_size": str(H),
+        "moveint.num_components": str(mc.num_components),
+        "moveint.model_rate_hz": f"{info.sample_rate:g}",
+        "moveint.velocity_rate_hz": f"{velocity_rate(info):g}",
+        "moveint.human_layout": json.dumps(list(info.human_layout)),
+        "moveint.robot_layout": json.dumps(list(info.robot_layout)),
+        "moveint.weights_sha256": file_sha256(run / WEIGHTS),
+        "moveint.config": json.dumps(cfg["model"]),
+    }
+    proto = onnx.load(str(tmp))
+    onnx.helper.set_model_props(proto, meta)
+    proto.doc_string = (f"MoVEInt one reactive step for {cfg['dataset']}: inputs "
+                        f"{', '.join(INPUTS)}; outputs {', '.join(OUTPUTS)} (moveint export)")
+    onnx.checker.check_model(proto)
+    onnx.save(proto, str(tmp))
+    os.replace(tmp, dest)
+    if check:
+        try:
+            import onnxruntime  # noqa: F401
+        except ImportError:
+            return dest
+        sess = OnnxStep(dest)
+        with torch.no_grad():
+            ref = [t.numpy() for t in step(x, h)]
+        got = sess.session.run(list(OUTPUTS), {"window": x.numpy(), "h": h.numpy()})
+        err = max(float(np.abs(a - b).max()) for a, b in zip(got, ref, strict=True))
+        if err > 1e-4:
+            raise CheckpointError(f"{dest}: onnxruntime disagrees with PyTorch by {err:.2e}")
+    return dest
+
+
+def onnx_metadata(path: str | os.PathLike) -> dict[str, str]:
+    """The ``metadata_props`` of an exported step model (via onnxruntime; no onnx needed)."""
+    return OnnxStep(path).metadata
+
+
+class OnnxStep:
+    """onnxruntime backend: numpy float64 in/out; the graph computes in float32."""
+
+    name = "onnx"
+
+    def __init__(self, path: str | os.PathLike, threads: int = 1) -> None:
+        ort = _need("onnxruntime", "onnxruntime")
+        path = Path(path)
+        if not path.is_file():
+            raise CheckpointError(f"{path}: no exported model; run `moveint export "
+                                  f"{path.parent} --format onnx` first")
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:
+            raise CheckpointError(f"{path}: onnxruntime cannot load it ({exc})") from exc
+        names = tuple(o.name for o in self.session.get_outputs())
+        if names != OUTPUTS:
+            raise CheckpointError(f"{path}: outputs {names}, expected {OUTPUTS}; was it written "
+                                  "by `moveint export`?")
+        self.metadata: dict[str, str] = dict(self.session.get_modelmeta().custom_metadata_map)
+        self.hidden_size = int(self.session.get_inputs()[1].shape[0])
+        self._outs = ["robot", "components", "alpha", "h_new"]
+
+    def __call__(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
+        """-> out (D + N D + N + H,) float64: [robot, components, alpha, h_new]."""
+        robot, comps, alpha, h_new = self.session.run(
+            self._outs, {"window": x.astype(np.float32), "h": h.astype(np.float32)})
+        return np.concatenate([robot.reshape(-1), comps.reshape(-1), alpha, h_new]
+                              ).astype(np.float64)
+
+
+def check_onnx_for_run(step: OnnxStep, run_dir: str | os.PathLike, path: Path) -> None:
+    """Refuse an export made from other weights or for another dataset than ``run_dir``."""
+    run = Path(run_dir)
+    cfg = read_config(run)
+    meta = step.metadata
+    if meta.get("moveint.dataset") not in (None, cfg["dataset"]):
+        raise CheckpointError(f"{path}: exported for '{meta['moveint.dataset']}', but {run} is a "
+                              f"'{cfg['dataset']}' run")
+    want = meta.get("moveint.weights_sha256")
+    if want and (run / WEIGHTS).is_file() and file_sha256(run / WEIGHTS) != want:
+        raise CheckpointError(f"{path}: exported from other weights than {run / WEIGHTS} (stale "
+                              f"export); re-run `moveint export {run} --format onnx`")

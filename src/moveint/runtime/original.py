@@ -1,0 +1,211 @@
+"""Convert a checkpoint of the original MoVEInt code (PROTOCOL.md §7) into a run directory.
+
+The original file is a ``torch.save`` pickle: ``{"model": state_dict, "optimizer": ...,
+"epoch": int, "args": argparse.Namespace(latent_dim, num_components, hidden_sizes, std_reg,
+activation, dataset, ...)}``. It is read with ``torch.load(weights_only=True)`` allowing only
+``argparse.Namespace`` beyond tensors and plain containers, so nothing in the file can run code.
+
+Its layout is our ``MoVEInt`` with ``head_activation=True`` (activation after the MDN mean /
+log-std heads and after ``robot_mean``) and ``decoder_output_activation=True``; the only renamed
+tensors are ``robot_std.{weight,bias}`` (a bare Linear there, ``robot_std.0`` here).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+
+import moveint
+from moveint.datasets import registry
+from moveint.datasets.base import DatasetInfo
+from moveint.errors import CheckpointError
+from moveint.models.blocks import activation as make_activation
+from moveint.models.moveint import MoVEInt, MoVEIntConfig
+from moveint.runtime.export import file_sha256
+from moveint.training import checkpoint as ck
+
+# args.dataset of the original code (its dataset class names) -> our registry names
+ORIGINAL_DATASETS = {
+    "NuiSIHH": "nuisi-hhi", "NuiSIPepper": "nuisi-pepper", "BuetepageYumi": "buetepage-yumi",
+    "BuetepageHH": "buetepage-hhi", "BuetepagePepper": "buetepage-pepper",
+    "HandoverHH": "handover-hhi",
+}
+RENAMES = {"robot_std.weight": "robot_std.0.weight", "robot_std.bias": "robot_std.0.bias"}
+ALLOWED_GLOBALS = [argparse.Namespace]
+
+
+def load_original(path: str | os.PathLike) -> dict[str, Any]:
+    """``torch.load`` the file without executing anything from it (weights_only + Namespace)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    try:
+        with torch.serialization.safe_globals(ALLOWED_GLOBALS):
+            obj = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        try:
+            found = torch.serialization.get_unsafe_globals_in_checkpoint(str(path))
+        except Exception:  # noqa: BLE001 - only used to improve the message
+            found = []
+        extra = sorted(set(found) - {"argparse.Namespace"})
+        what = f" (it references {', '.join(extra[:6])})" if extra else ""
+        raise CheckpointError(
+            f"{path}: refused to load: the file needs objects other than tensors, plain "
+            f"containers and argparse.Namespace{what}, and unpickling them could execute code "
+            "from the file. An original MoVEInt checkpoint holds only {model, optimizer, epoch, "
+            "args}; if you trust this file, re-save just those entries.") from exc
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        raise CheckpointError(f"{path}: not a readable PyTorch checkpoint ({exc})") from exc
+    if not isinstance(obj, dict):
+        raise CheckpointError(f"{path}: holds a {type(obj).__name__}, expected the original "
+                              "checkpoint dict {model, optimizer, epoch, args}")
+    return obj
+
+
+def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
+    state = obj.get("model", obj if all(isinstance(v, torch.Tensor) for v in obj.values()) else None)
+    if not isinstance(state, dict) or not state:
+        raise CheckpointError(f"{path}: no 'model' state dict (keys: {sorted(obj)})")
+    out = {}
+    for k, v in state.items():
+        if not isinstance(v, torch.Tensor):
+            raise CheckpointError(f"{path}: state-dict entry '{k}' is a {type(v).__name__}, "
+                                  "not a tensor")
+        k = k.removeprefix("module.")  # saved from nn.DataParallel
+        out[RENAMES.get(k, k)] = v.detach().to(torch.float32).contiguous()
+    return out
+
+
+def _args(obj: dict[str, Any]) -> dict[str, Any]:
+    args = obj.get("args")
+    if isinstance(args, argparse.Namespace):
+        return vars(args)
+    if isinstance(args, dict):
+        return args
+    return {}
+
+
+def _shape(state: dict[str, torch.Tensor], key: str, path: Path) -> tuple[int, ...]:
+    if key not in state:
+        raise CheckpointError(f"{path}: tensor '{key}' missing; is this a MoVEInt checkpoint "
+                              f"(PROTOCOL.md §7)? It has {sorted(state)[:6]}...")
+    return tuple(state[key].shape)
+
+
+def _describe(info: DatasetInfo) -> str:
+    return (f"input {info.input_dim} = {info.window} x {len(info.human_layout)}, target "
+            f"{info.target_dim} = {info.window} x {len(info.robot_layout)} "
+            f"({', '.join(info.robot_layout[:4])}{', ...' if len(info.robot_layout) > 4 else ''})")
+
+
+def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
+                           info: DatasetInfo, path: Path) -> MoVEIntConfig:
+    """Architecture from ``args`` (or the shapes), checked against the weights and the dataset."""
+    in_dim = _shape(state, "human_encoder.human_encoder.0.weight", path)[1]
+    n_hidden = len([k for k in state if k.startswith("human_encoder.human_encoder.")
+                    and k.endswith(".weight")])
+    hidden = tuple(_shape(state, f"human_encoder.human_encoder.{2 * i}.weight", path)[0]
+                   for i in range(n_hidden))
+    out_dim = _shape(state, f"robot_decoder.{2 * n_hidden}.weight", path)[0]
+    latent = _shape(state, "robot_mean.0.weight", path)[0]
+    n_comp = _shape(state, "human_encoder.segment_logits.0.weight", path)[0]
+    if (in_dim, out_dim) != (info.input_dim, info.target_dim):
+        trained = args.get("dataset")
+        ours = ORIGINAL_DATASETS.get(str(trained))
+        hint = (f" (args.dataset = '{trained}'{f', our {ours}' if ours else ''})" if trained
+                else "")
+        raise CheckpointError(
+            f"{path}: the checkpoint maps input {in_dim} -> target {out_dim}{hint}, but dataset "
+            f"'{info.name}' has {_describe(info)}. Pass the dataset it was trained on "
+            f"(--dataset; known: {', '.join(registry.names())}).")
+    declared = {"hidden_sizes": tuple(args["hidden_sizes"]) if "hidden_sizes" in args else None,
+                "latent_dim": args.get("latent_dim"), "num_components": args.get("num_components")}
+    found = {"hidden_sizes": hidden, "latent_dim": latent, "num_components": n_comp}
+    for k, v in declared.items():
+        if v is not None and v != found[k]:
+            raise CheckpointError(f"{path}: args.{k} = {v} but the weights have {found[k]}; the "
+                                  "file is inconsistent")
+    act = str(args.get("activation", "LeakyReLU"))
+    try:
+        make_activation(act)
+    except ValueError as exc:
+        raise CheckpointError(f"{path}: args.activation: {exc}") from exc
+    kw: dict[str, Any] = dict(input_dim=in_dim, target_dim=out_dim, hidden=hidden,
+                              latent_dim=latent, num_components=n_comp,
+                              activation=act.lower().replace("leakyrelu", "leaky_relu"),
+                              head_activation=True, decoder_output_activation=True,
+                              dataset=info.name, window=info.window)
+    if args.get("std_reg") is not None:
+        kw["std_floor"] = float(args["std_reg"])
+    if args.get("beta") is not None:
+        kw["beta"] = float(args["beta"])
+    if args.get("mce_samples") is not None:
+        kw["mc_samples"] = int(args["mce_samples"])
+    return MoVEIntConfig(**kw)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, str | int | float | bool) or v is None:
+        return v
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    return repr(v)
+
+
+def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | os.PathLike,
+                      force: bool = False) -> Path:
+    """Write ``out`` (config.json + model.safetensors) from an original checkpoint; returns it.
+
+    ``dataset`` defaults to the one named in ``args.dataset``; when both are given they must
+    agree. Existing runs are not overwritten unless ``force``.
+    """
+    path, run = Path(path), Path(out)
+    obj = load_original(path)
+    args = _args(obj)
+    trained = ORIGINAL_DATASETS.get(str(args.get("dataset")))
+    if dataset is None:
+        if trained is None:
+            raise CheckpointError(f"{path}: args.dataset = {args.get('dataset')!r} is not one we "
+                                  f"know; pass --dataset (one of {', '.join(registry.names())})")
+        dataset = trained
+    info = registry.info(dataset)
+    state = _state_dict(obj, path)
+    cfg = config_from_checkpoint(state, args, info, path)  # shapes vs the dataset first
+    if trained is not None and trained != dataset:
+        raise CheckpointError(f"{path}: trained on '{args.get('dataset')}' ({trained}), but "
+                              f"--dataset is '{dataset}'; their rates and layouts differ, so "
+                              f"the policy would get the wrong inputs. Use --dataset {trained}.")
+    model = MoVEInt(cfg)
+    missing, unexpected = [], []
+    ours = model.state_dict()
+    for k, v in ours.items():
+        if k not in state:
+            missing.append(k)
+        elif tuple(state[k].shape) != tuple(v.shape):
+            raise CheckpointError(f"{path}: '{k}' has shape {tuple(state[k].shape)}, expected "
+                                  f"{tuple(v.shape)} for {cfg.hidden} / latent {cfg.latent_dim} "
+                                  f"/ {cfg.num_components} components")
+    unexpected = sorted(set(state) - set(ours))
+    if missing or unexpected:
+        raise CheckpointError(f"{path}: layout differs from PROTOCOL.md §7: missing "
+                              f"{missing[:6]}, unexpected {unexpected[:6]}")
+    model.load_state_dict(state)
+    if (run / ck.CONFIG).exists() and not force:
+        raise CheckpointError(f"{run}: already a run directory; choose a new --out or pass "
+                              "--force to overwrite it")
+    config = {
+        "method": "moveint", "dataset": info.name, "dims": [cfg.input_dim, cfg.target_dim],
+        "model": cfg.to_dict(),
+        "imported": {"file": str(path.resolve()), "sha256": file_sha256(path),
+                     "epoch": _jsonable(obj.get("epoch")),
+                     "args": {k: _jsonable(v) for k, v in args.items()}},
+        "versions": {"moveint": moveint.__version__, "torch": torch.__version__},
+    }
+    ck.save_weights(run / ck.BEST, model.state_dict(), {"source": "moveint import-checkpoint"})
+    ck.save_json(run / ck.CONFIG, config)
+    return run

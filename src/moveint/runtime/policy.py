@@ -1,0 +1,384 @@
+"""``ReactivePolicy``: MoVEInt as a per-frame robot controller.
+
+>>> policy = ReactivePolicy.from_run("runs/nuisi-pepper", backend="numba")   # doctest: +SKIP
+>>> for obs in tracker:               # 9 values: right shoulder, elbow, wrist xyz (body frame)
+...     res = policy.step(obs)        # None / NaN frames are held, never crash
+...     if res.command is not None:
+...         robot.send(res.command)   # 4 Pepper angles, clamped to the joint limits
+
+Per frame ``step`` computes the velocity (first difference, 0 on the first frame, in the
+training data's per-frame units; see ``conventions.RateConvention``), keeps the last w = 5
+frames ``[pos, vel]``, carries the GRU state and decodes the predicted next w robot frames. The
+command is the first predicted frame. The stream, its rates, gaps and options are described in
+``docs/runtime.md``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from moveint.datasets import registry
+from moveint.datasets.base import DatasetInfo
+from moveint.errors import CheckpointError
+from moveint.runtime.conventions import (
+    ObservationError,
+    RateConvention,
+    parse_limits,
+    position_layout,
+    rate_convention,
+)
+from moveint.runtime.fastops import all_finite, post_command
+from moveint.runtime.features import FeatureStream
+from moveint.runtime.skeleton import BodyFrame, default_origin, skeleton_array
+
+BACKENDS = ("auto", "numba", "numpy", "torch", "onnx")
+
+
+class StepFunction(Protocol):
+    """window (I,) float64, h (H,) float64 -> out (D + N D + N + H,) float64, a new array:
+    [robot (D), components (N, D), alpha (N), h_new (H)] (``kernels.split_outputs``)."""
+
+    name: str
+    hidden_size: int
+
+    def __call__(self, x: np.ndarray, h: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(slots=True)
+class StepResult:
+    """What one ``step`` returns. Arrays are float64 and read-only; ``R`` robot features per
+    frame, ``w`` frames, ``N`` mixture components. The prediction arrays (``window``, ``alpha``,
+    ...) are views of the latest model output, made when accessed; they are None before the
+    first prediction and repeat the last prediction on frames without a new one."""
+
+    command: np.ndarray | None  # (R,) to send: first predicted frame after smoothing/rate/clamp
+    status: str  # "waiting" | "warming_up" | "ok" | "held"
+    started: bool  # the interaction started (start detection passed)
+    warming_up: bool  # fewer than w model frames seen since the start
+    held: bool  # this frame was missing / not finite (or the model output was): command held
+    updated: bool  # a new prediction was made on this frame
+    frame: int  # index of this observation since reset()
+    steps: int  # model steps since reset(); the latest prediction is window steps - 1
+    filled: int = 0  # missing frames filled by interpolation before this one
+    restarted: bool = False  # a gap longer than max_gap restarted the window on this frame
+    clamped: bool = False  # the command hit a joint limit
+    rate_limited: bool = False  # the command change was limited by max_delta
+    reason: str = ""  # why it was held: "missing", "non-finite", "model output non-finite"
+    out: np.ndarray | None = field(default=None, repr=False)  # raw model output (see StepFunction)
+    dims: tuple[int, ...] = field(default=(), repr=False)  # w, R, N, then split offsets
+
+    @property
+    def window(self) -> np.ndarray | None:
+        """(w, R) the predicted next w robot frames (model output)."""
+        return None if self.out is None else self.out[:self.dims[3]].reshape(self.dims[:2])
+
+    @property
+    def raw_command(self) -> np.ndarray | None:
+        """(R,) the model's first predicted frame (before smoothing / rate limit / clamping)."""
+        return None if self.out is None else self.out[:self.dims[1]]
+
+    @property
+    def alpha(self) -> np.ndarray | None:
+        """(N,) mixture weights."""
+        return None if self.out is None else self.out[self.dims[4]:self.dims[5]]
+
+    @property
+    def component_windows(self) -> np.ndarray | None:
+        """(N, w, R) each mixture component's decoded window."""
+        if self.out is None:
+            return None
+        w, r, n, a, b, _ = self.dims
+        return self.out[a:b].reshape(n, w, r)
+
+    @property
+    def components(self) -> np.ndarray | None:
+        """(N, R) each mixture component's decoded command (its first frame)."""
+        cw = self.component_windows
+        return None if cw is None else cw[:, 0]
+
+
+@dataclass
+class PolicyOptions:
+    """Optional behaviour of ``ReactivePolicy`` (all off by default except the joint limits)."""
+
+    input_rate: float | None = None  # Hz of the frames fed to step(); default: the model's rate
+    resample_step: float | tuple[int, int] | None = None  # input frames per model frame override
+    start_threshold: float | None = None  # m: wait until a joint moved this far from frame 0
+    smoothing: float = 0.0  # exponential smoothing of the command: c = s c_prev + (1 - s) raw
+    limits: Any = "default"  # "default" (Pepper table for Pepper), None, {joint: (lo, hi)}, (lo, hi)
+    max_delta: float | Sequence[float] | None = None  # max command change per model step
+    max_gap: int = 5  # missing input frames filled by interpolation; longer gaps restart
+    initial_command: Sequence[float] | None = None  # command before the first prediction
+    body_frame: BodyFrame | None = None  # for step_skeleton (default: the dataset's convention)
+    check_units: bool = True  # refuse a first frame farther than 10 m from the origin (mm?)
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.smoothing < 1.0:
+            raise ValueError(f"smoothing must be in [0, 1), got {self.smoothing}")
+        if self.start_threshold is not None and self.start_threshold < 0:
+            raise ValueError(f"start_threshold must be >= 0 m, got {self.start_threshold}")
+        if self.max_gap < 0:
+            raise ValueError(f"max_gap must be >= 0 frames, got {self.max_gap}")
+
+
+def _make_backend(name: str, run: Path, weights: str, onnx_path: str | os.PathLike | None
+                  ) -> tuple[StepFunction, dict[str, Any]]:
+    from moveint.runtime import kernels
+    from moveint.runtime.weights import load_policy_weights, read_config
+
+    if name not in BACKENDS:
+        raise ValueError(f"unknown backend '{name}'; choose one of {', '.join(BACKENDS)}")
+    if name == "auto":
+        name = "numba" if kernels.HAVE_NUMBA else "numpy"
+    if name == "torch":
+        from moveint.runtime.torch_step import TorchStep
+        from moveint.training.moveint_method import load_model
+
+        model, cfg = load_model(run, weights)
+        return TorchStep(model), cfg
+    if name == "onnx":
+        from moveint.runtime.export import ONNX_FILE, OnnxStep, check_onnx_for_run
+
+        path = Path(onnx_path) if onnx_path is not None else run / ONNX_FILE
+        step = OnnxStep(path)
+        check_onnx_for_run(step, run, path)
+        return step, read_config(run)
+    w, cfg = load_policy_weights(run, weights)
+    return (kernels.NumbaStep(w) if name == "numba" else kernels.NumpyStep(w)), cfg
+
+
+class ReactivePolicy:
+    """Streaming MoVEInt controller for one robot; not thread-safe (one loop drives it)."""
+
+    def __init__(self, model: StepFunction, info: DatasetInfo, model_cfg: Mapping[str, Any],
+                 options: PolicyOptions | None = None) -> None:
+        self.model, self.info = model, info
+        self.options = opts = options or PolicyOptions()
+        self.window = int(model_cfg.get("window", info.window))
+        if (model_cfg["input_dim"], model_cfg["target_dim"]) != (info.input_dim, info.target_dim):
+            raise CheckpointError(f"model {model_cfg['input_dim']}->{model_cfg['target_dim']} does "
+                                  f"not fit '{info.name}' ({info.input_dim}->{info.target_dim})")
+        self.layout: tuple[str, ...] = position_layout(info)  # what step() takes
+        self.robot_layout: tuple[str, ...] = tuple(info.robot_layout)  # what a command holds
+        self.n_pos, self.frame_dim = len(self.layout), len(self.robot_layout)
+        self.convention: RateConvention = rate_convention(info, opts.input_rate, opts.resample_step)
+        self.limits = parse_limits(opts.limits, info)
+        self.max_delta = (None if opts.max_delta is None else
+                          np.broadcast_to(np.asarray(opts.max_delta, np.float64),
+                                          (self.frame_dim,)).copy())
+        self.initial_command = (None if opts.initial_command is None else
+                                self._vector(opts.initial_command, "initial_command"))
+        self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
+                           else BodyFrame(origin=default_origin(info.name)))  # own copy: state
+        self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
+        self._h0 = np.zeros(model.hidden_size)
+        self._h0.flags.writeable = False
+        d, self.num_components = info.target_dim, int(model_cfg["num_components"])
+        n = self.num_components
+        out = model(np.zeros(info.input_dim), self._h0)  # compile / warm the backend now
+        if out.shape != (d + n * d + n + model.hidden_size,):
+            raise CheckpointError(f"backend {model.name} returned {out.shape} values, expected "
+                                  f"{d + n * d + n + model.hidden_size} for {info.name}")
+        empty = np.zeros(0)
+        self._max_delta = empty if self.max_delta is None else self.max_delta
+        self._lo, self._hi = (empty, empty) if self.limits is None else self.limits
+        self._post = bool(opts.smoothing or self.max_delta is not None or self.limits is not None)
+        self._split = (d, d + n * d, d + n * d + n)
+        self._dims = (self.window, self.frame_dim, n, *self._split)
+        self._shape = (self.n_pos,)
+        self.reset()
+
+    @classmethod
+    def from_run(cls, run_dir: str | os.PathLike, backend: str = "auto", *,
+                 weights: str = "model.safetensors", onnx_path: str | os.PathLike | None = None,
+                 **options: Any) -> ReactivePolicy:
+        """A policy from a run directory; ``options`` are ``PolicyOptions`` fields.
+
+        ``backend``: "auto" (numba, else numpy), "numba", "numpy" (no PyTorch needed for either),
+        "torch" (eager PyTorch, float32) or "onnx" (onnxruntime on ``RUN_DIR/model.onnx`` or
+        ``onnx_path``, made by ``moveint export``).
+        """
+        known = {f.name for f in dataclasses.fields(PolicyOptions)}
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ValueError(f"unknown ReactivePolicy option(s) {unknown}; options: "
+                             f"{', '.join(sorted(known))}")
+        run = Path(run_dir)
+        opts = PolicyOptions(**options)
+        step, cfg = _make_backend(backend, run, weights, onnx_path)
+        return cls(step, registry.info(cfg["dataset"]), cfg["model"], opts)
+
+    # -- state ---------------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Start a new interaction: empty window, zero GRU state, start detection re-armed."""
+        self._stream.reset()
+        self.body_frame.reset()
+        self._h = self._h0
+        self._frame = -1
+        self._steps = 0
+        self._started = self.options.start_threshold is None
+        self._ref: np.ndarray | None = None  # start detection: first frame's joint positions
+        self._pre: np.ndarray | None = None  # the last frame before the start
+        self._fresh = True  # the next frame is the stream's first (units check, body frame)
+        self._cmd = None if self.initial_command is None else self._readonly(
+            self.initial_command.copy())
+        self._last: np.ndarray | None = None  # the latest model output (read-only)
+        self._held_reason = ""
+
+    @property
+    def hidden_state(self) -> np.ndarray:
+        """The GRU state (H,) (read-only; zeros after reset)."""
+        return self._h
+
+    @property
+    def backend(self) -> str:
+        return self.model.name
+
+    # -- per frame -----------------------------------------------------------------------------
+    def step(self, obs: Sequence[float] | np.ndarray | None) -> StepResult:
+        """One observation: ``len(self.layout)`` positions (m, dataset body frame) or None."""
+        self._frame += 1
+        if obs is None:
+            return self._missing("missing")
+        try:
+            pos = np.array(obs, dtype=np.float64)  # a copy: callers may reuse their buffer
+        except (TypeError, ValueError) as exc:
+            raise ObservationError(f"observation {obs!r:.60} is not numeric; {self._expect()}"
+                                   ) from exc
+        if pos.shape != self._shape:
+            if pos.size != self.n_pos or pos.ndim > 2:
+                raise ObservationError(f"observation has shape {pos.shape}; {self._expect()}")
+            pos = pos.reshape(self.n_pos)
+        if not all_finite(pos):
+            return self._missing("non-finite")
+        return self._ingest(pos, pos, None)
+
+    def step_skeleton(self, joints: Mapping[str, Sequence[float] | None] | np.ndarray | None
+                      ) -> StepResult:
+        """One tracker skeleton (``skeleton.JOINTS`` -> xyz) normalised by ``body_frame``."""
+        if self.n_pos != 9:
+            raise ObservationError(f"{self.info.name}: step_skeleton supports the right-arm "
+                                   f"layout (9 positions); this dataset takes {self.n_pos}")
+        self._frame += 1
+        arr = skeleton_array(joints)
+        if arr is None:
+            return self._missing("missing")
+        if not np.isfinite(arr).all():
+            return self._missing("non-finite")
+        return self._ingest(arr[:3].ravel() * self.body_frame.scale, arr, self.body_frame)
+
+    def _expect(self) -> str:
+        return (f"{self.info.name} expects {self.n_pos} values in this order: "
+                f"{', '.join(self.layout)} ({self.info.human_units.split(' (')[0]}, the dataset's "
+                "body frame); velocities are computed by the policy")
+
+    def _vector(self, v: Sequence[float], what: str) -> np.ndarray:
+        a = np.asarray(v, dtype=np.float64).reshape(-1)
+        if a.size != self.frame_dim:
+            raise ValueError(f"{what} has {a.size} values; {self.info.name} commands "
+                             f"{self.frame_dim}: {', '.join(self.robot_layout)}")
+        return a
+
+    def _ingest(self, motion: np.ndarray, raw: np.ndarray, frame: BodyFrame | None
+                ) -> StepResult:
+        if not self._started:  # start detection on joint displacements (frame-invariant)
+            if self._ref is None:
+                self._ref, self._pre = motion.copy(), raw.copy()
+                return self._result("waiting")
+            moved = np.sqrt(((motion - self._ref).reshape(-1, 3) ** 2).sum(-1)).max()
+            if moved <= self.options.start_threshold:  # type: ignore[operator]
+                self._pre = raw.copy()
+                return self._result("waiting")
+            self._started = True
+            self._push(self._pre, frame)  # type: ignore[arg-type]  # stream starts still
+        return self._push(raw, frame)
+
+    def _push(self, raw: np.ndarray, frame: BodyFrame | None) -> StepResult:
+        if frame is not None:
+            if not frame.fixed:
+                frame.fix(raw)
+            pos = frame.apply(raw)
+        else:
+            pos = raw
+        if self._fresh:
+            self._fresh = False
+            if self.options.check_units and np.abs(pos).max() > 10.0:
+                raise ObservationError(f"first frame {np.round(pos, 3).tolist()} lies more than "
+                                       "10 m from the origin; positions must be metres in the "
+                                       "dataset's body frame (millimetres? use "
+                                       "BodyFrame(scale=0.001) or divide by 1000)")
+        self._held_reason = ""
+        n = self._stream.push(pos, self._consume)
+        held = bool(self._held_reason)
+        updated = n > 0 and not held
+        clamped = limited = False
+        if updated:
+            clamped, limited = self._command(self._last[:self.frame_dim])  # type: ignore[index]
+        if held:
+            return self._result("held", held=True, reason=self._held_reason)
+        status = "ok" if self._stream.ready else "warming_up"
+        return self._result(status, updated=updated, clamped=clamped, rate_limited=limited,
+                            filled=self._stream.last_filled,
+                            restarted=self._stream.last_restarted)
+
+    def _consume(self, win: np.ndarray) -> None:
+        """Run the model on one ready window (w F,) and keep the state and prediction."""
+        out = self.model(win, self._h)
+        if not all_finite(out):
+            self._held_reason = "model output non-finite"  # the state stays at the last good one
+            return
+        out.flags.writeable = False  # every view handed out is read-only
+        self._h = out[self._split[2]:]
+        self._steps += 1
+        self._last = out
+
+    @staticmethod
+    def _readonly(a: np.ndarray) -> np.ndarray:
+        a.flags.writeable = False
+        return a
+
+    def _command(self, raw: np.ndarray) -> tuple[bool, bool]:
+        """Post-process the raw command into ``self._cmd``: smoothing, rate limit, clamping."""
+        prev = self._cmd
+        if not self._post:
+            self._cmd = raw  # read-only view of the model output
+            return False, False
+        cmd = np.empty(self.frame_dim)
+        flags = post_command(raw, raw if prev is None else prev, prev is not None,
+                             self.options.smoothing, self._max_delta, self._lo, self._hi, cmd)
+        self._cmd = self._readonly(cmd)
+        return bool(flags & 1), bool(flags & 2)
+
+    def _missing(self, reason: str) -> StepResult:
+        if self._started:
+            self._stream.miss()
+        return self._result("held", held=True, reason=reason)
+
+    def _result(self, status: str, held: bool = False, updated: bool = False,
+                clamped: bool = False, rate_limited: bool = False, reason: str = "",
+                filled: int = 0, restarted: bool = False) -> StepResult:
+        return StepResult(self._cmd, status, self._started,
+                          self._started and self._stream.model_frames < self.window, held,
+                          updated, self._frame, self._steps, filled, restarted, clamped,
+                          rate_limited, reason, self._last, self._dims)
+
+    # -- convenience ---------------------------------------------------------------------------
+    def run(self, frames: np.ndarray | Sequence[Any]) -> list[StepResult]:
+        """Step through ``frames`` (T, n_pos) in order (no reset); one result per frame."""
+        return [self.step(f) for f in frames]
+
+    def describe(self) -> str:
+        lim = ("none" if self.limits is None else
+               ", ".join(f"{n} [{lo:g}, {hi:g}]" for n, lo, hi in
+                         zip(self.robot_layout, *self.limits, strict=True)))
+        return (f"ReactivePolicy({self.info.name}, backend={self.backend}): observation "
+                f"{self.n_pos} = {', '.join(self.layout)}; command {self.frame_dim} = "
+                f"{', '.join(self.robot_layout)}; window {self.window}; "
+                f"{self.convention.describe()}; limits: {lim}")

@@ -1,0 +1,438 @@
+"""ReactivePolicy: online = offline on real data, rate conventions, robustness, options, CLI."""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from moveint.datasets import load, registry
+from moveint.datasets.transforms import resample, with_velocity
+from moveint.errors import MoveintError
+from moveint.models.moveint import MoVEInt, MoVEIntConfig
+from moveint.runtime import (
+    PEPPER_RIGHT_ARM_LIMITS,
+    BodyFrame,
+    ObservationError,
+    ReactivePolicy,
+    offline_resample_step,
+    rate_convention,
+)
+from moveint.runtime.commands import add_commands
+from moveint.runtime.features import FeatureStream
+from moveint.runtime.kernels import HAVE_NUMBA
+from moveint.training import TrainConfig, train
+from moveint.training import checkpoint as ck
+from moveint.training.moveint_method import load_model
+
+FAST = ["numba", "numpy"] if HAVE_NUMBA else ["numpy"]
+_RUNS: dict[str, object] = {}
+
+
+def trained_run(name: str, data_dir, tmp_path_factory):  # noqa: ANN001, ANN201
+    """A few epochs on the real data, once per session (a couple of seconds)."""
+    if name not in _RUNS:
+        cfg = TrainConfig(epochs=3, refit=False, seed=0)
+        _RUNS[name] = train(name, tmp_path_factory.mktemp(name), config=cfg, data_dir=data_dir,
+                            progress=False, tensorboard=False)
+    return _RUNS[name]
+
+
+@pytest.fixture
+def pepper_run(data_dir, tmp_path_factory):
+    return trained_run("nuisi-pepper", data_dir, tmp_path_factory)
+
+
+@pytest.fixture
+def yumi_run(data_dir, tmp_path_factory):
+    return trained_run("buetepage-yumi", data_dir, tmp_path_factory)
+
+
+def random_run(tmp_path, dataset: str = "nuisi-pepper", seed: int = 0, **overrides):
+    """A run directory with freshly initialised weights (behaviour tests need no training)."""
+    info = registry.info(dataset)
+    torch.manual_seed(seed)
+    model = MoVEInt(MoVEIntConfig.for_dataset(info, **overrides))
+    run = tmp_path / f"{dataset}-{seed}"
+    ck.save_weights(run / ck.BEST, model.state_dict())
+    ck.save_json(run / ck.CONFIG, {"method": "moveint", "dataset": dataset,
+                                   "dims": [info.input_dim, info.target_dim],
+                                   "model": model.cfg.to_dict()})
+    return run
+
+
+def arm_motion(T: int = 80, seed: int = 0) -> np.ndarray:
+    """A smooth arm trajectory (T, 9) in the NuiSI body frame (m)."""
+    rng = np.random.default_rng(seed)
+    base = np.array([0.0, -0.17, 0.0, 0.0, -0.22, -0.28, 0.1, -0.24, -0.52])
+    return base + np.cumsum(rng.normal(0, 0.004, (T, 9)), axis=0)
+
+
+def batch(run, traj, info) -> dict[str, np.ndarray]:
+    model, _ = load_model(run)
+    x, _ = traj.samples(info.window)
+    out = model.predict(torch.as_tensor(x, dtype=torch.float32), components=True)
+    return {k: v.numpy() for k, v in out.items()}
+
+
+def streamed(policy: ReactivePolicy, frames) -> list:
+    policy.reset()
+    return [r for r in policy.run(frames) if r.updated]
+
+
+# -- online == offline on real data ------------------------------------------------------------
+@pytest.mark.parametrize("backend", [*FAST, "torch"])
+def test_stream_matches_batch_nuisi_pepper(pepper_run, data_dir, backend):
+    ds = load("nuisi-pepper", "test", data_dir)
+    policy = ReactivePolicy.from_run(pepper_run, backend)
+    worst = 0.0
+    for i in (0, 4, 7, 10):  # one trajectory of every action
+        traj = ds[i]
+        ref = batch(pepper_run, traj, ds.info)
+        policy.reset()
+        results = policy.run(traj.human[:, :9])
+        # after frame t >= 4 the policy's window is batch window t - 4
+        assert [r.updated for r in results[:5]] == [False] * 4 + [True]
+        assert all(r.warming_up and r.command is None for r in results[:4])
+        got = [r for r in results if r.updated][: len(ref["robot"])]
+        assert len(got) == len(ref["robot"])
+        pred = np.stack([r.window.reshape(-1) for r in got])
+        worst = max(worst, float(np.abs(pred - ref["robot"]).max()))
+        np.testing.assert_allclose(pred, ref["robot"], atol=1e-5, rtol=0)
+        np.testing.assert_allclose(np.stack([r.alpha for r in got]), ref["alpha"], atol=1e-5)
+        np.testing.assert_allclose(np.stack([r.component_windows.reshape(3, -1) for r in got]),
+                                   ref["components"], atol=1e-5)
+        np.testing.assert_allclose(np.stack([r.raw_command for r in got]), ref["robot"][:, :4],
+                                   atol=1e-5)
+    assert worst < 1e-5
+
+
+def test_stream_matches_batch_yumi_replayed_at_100hz(yumi_run, data_dir):
+    """HRI-Yumi: feed the 100 Hz recording; online velocity + resampling = the batch features."""
+    ds = load("buetepage-yumi", "test", data_dir)
+    for traj in ds:
+        ref = batch(yumi_run, traj, ds.info)["robot"]
+        policy = ReactivePolicy.from_run(yumi_run, FAST[0], input_rate=100.0,
+                                         resample_step=offline_resample_step(len(traj.raw), 0.2))
+        got = streamed(policy, traj.raw[:, :9])[: len(ref)]
+        pred = np.stack([r.window.reshape(-1) for r in got])
+        np.testing.assert_allclose(pred, ref, atol=1e-5, rtol=0)
+
+
+def test_yumi_at_20hz_scales_velocity_to_100hz_units(yumi_run, data_dir):
+    """At the model's 20 Hz, velocity = 20 Hz difference x 0.2 (per-100 Hz-frame units)."""
+    ds = load("buetepage-yumi", "test", data_dir)
+    traj = ds[2]
+    policy = ReactivePolicy.from_run(yumi_run, FAST[0])  # input_rate defaults to 20 Hz
+    assert policy.convention.velocity_scale == pytest.approx(0.2)
+    windows = []
+    policy.reset()
+    orig = policy._consume  # record the windows the model sees
+    policy._consume = lambda w: (windows.append(w.copy()), orig(w))[1]  # type: ignore[method-assign]
+    policy.run(traj.human[:, :9])
+    seen = np.stack(windows).reshape(len(windows), 5, 18)[:, -1]  # newest frame of each window
+    pos = traj.human[:, :9]
+    np.testing.assert_allclose(seen[:, :9], pos[4:], atol=0)
+    np.testing.assert_allclose(seen[:, 9:], 0.2 * np.diff(pos, axis=0)[3:], rtol=1e-12, atol=1e-15)
+    # the training velocities were 100 Hz differences: the scaled 20 Hz ones match in scale
+    true_vel = traj.human[4:, 9:]
+    slope = float((seen[:, 9:] * true_vel).sum() / (true_vel**2).sum())
+    assert 0.8 < slope < 1.2  # unscaled differences would give ~5
+    # and the streamed predictions are as good as the batch ones
+    ref = batch(yumi_run, traj, ds.info)["robot"]
+    y = traj.samples()[1]
+    got = np.stack([r.window.reshape(-1) for r in streamed(policy, pos)])[: len(ref)]
+    err_stream, err_batch = ((got - y) ** 2).mean(), ((ref - y) ** 2).mean()
+    assert abs(err_stream - err_batch) < 0.1 * err_batch
+
+
+def test_live_100hz_yumi_takes_every_fifth_frame(tmp_path):
+    """Live 100 Hz input, step 5: model frames are [pos, 100 Hz velocity] of frames 0, 5, 10..."""
+    conv = rate_convention(registry.info("buetepage-yumi"), 100.0)
+    assert (conv.step, conv.velocity_scale, conv.velocity_stage) == (5.0, 1.0, "input")
+    raw = arm_motion(101)
+    fs = FeatureStream(conv, 9, 5)
+    seen: list[np.ndarray] = []
+    for f in raw:
+        fs.push(f, lambda w: seen.append(w.copy()))
+    feats = with_velocity(raw)[::5]  # (21, 18)
+    assert len(seen) == len(feats) - 4
+    np.testing.assert_array_equal(np.stack(seen), np.stack(
+        [feats[k:k + 5].reshape(-1) for k in range(len(seen))]))
+
+
+@pytest.mark.parametrize("stage", ["model", "input"])
+def test_online_resampling_is_bit_identical_to_offline(stage):
+    name = "buetepage-yumi" if stage == "input" else "buetepage-pepper"
+    info = registry.info(name)
+    for T in (97, 123, 250):
+        raw = arm_motion(T, seed=T)
+        conv = rate_convention(info, 100.0, offline_resample_step(T, 0.2))
+        fs = FeatureStream(conv, 9, 5)
+        seen: list[np.ndarray] = []
+        keep = seen.append
+        for f in raw:
+            fs.push(f, lambda w, keep=keep: keep(w.copy()))
+        feats = (resample(with_velocity(raw), 0.2) if stage == "input"
+                 else with_velocity(resample(raw, 0.2)))  # PROTOCOL §2, both orders
+        want = np.stack([feats[k:k + 5].reshape(-1) for k in range(len(feats) - 4)])
+        np.testing.assert_array_equal(np.stack(seen), want)
+
+
+def test_rate_conventions():
+    pep, yumi = registry.info("nuisi-pepper"), registry.info("buetepage-yumi")
+    c = rate_convention(pep)
+    assert (c.input_rate, c.step, c.velocity_scale, c.resampling) == (30.0, 1.0, 1.0, False)
+    assert rate_convention(pep, 60.0).step == 2.0
+    assert rate_convention(yumi).velocity_scale == pytest.approx(0.2)
+    assert rate_convention(yumi, 50.0).velocity_scale == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="slower than the model"):
+        rate_convention(pep, 15.0)
+
+
+@pytest.mark.parametrize("over", [{}, {"activation": "relu"}, {"activation": "tanh"},
+                                  {"activation": "elu", "head_activation": True},
+                                  {"head_activation": True, "decoder_output_activation": True},
+                                  {"hidden": (80, 40), "latent_dim": 10, "num_components": 4},
+                                  {"hidden": (30, 25, 12), "num_components": 2}])
+def test_kernels_match_torch_for_every_architecture(tmp_path, over):
+    from moveint.runtime.kernels import NumbaStep, NumpyStep
+    from moveint.runtime.torch_step import TorchStep
+    from moveint.runtime.weights import load_policy_weights
+
+    dataset = "handover-hhi" if over.get("hidden") == (80, 40) else "nuisi-hhi"
+    run = random_run(tmp_path, dataset, seed=7, **over)
+    w, _ = load_policy_weights(run)
+    model, _ = load_model(run)
+    steps = [NumpyStep(w)] + ([NumbaStep(w)] if HAVE_NUMBA else [])
+    ref = TorchStep(model)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x, h = rng.normal(0, 0.5, w.input_dim), np.tanh(rng.normal(0, 1, w.hidden_size))
+        want = ref(x, h)
+        for step in steps:
+            np.testing.assert_allclose(step(x, h), want, atol=2e-6, rtol=1e-5)
+
+
+def test_fast_ops_agree_with_their_numpy_fallbacks():
+    from moveint.runtime import fastops as fo
+
+    rng = np.random.default_rng(0)
+    for trial in range(50):
+        raw, prev = rng.normal(0, 1, 4), rng.normal(0, 1, 4)
+        md = np.abs(rng.normal(0, 0.3, 4)) if trial % 2 else np.zeros(0)
+        lo, hi = (np.zeros(0), np.zeros(0)) if trial % 3 == 0 else (-np.full(4, 0.5), np.full(4, 0.5))
+        s = [0.0, 0.7][trial % 2]
+        has_prev = trial % 5 != 0
+        outs = []
+        for f in (fo.post_command, fo.post_command_py, fo.post_command_np):
+            cmd = np.empty(4)
+            outs.append((f(raw, prev, has_prev, s, md, lo, hi, cmd), cmd))
+        for flags, cmd in outs[1:]:
+            assert flags == outs[0][0]
+            np.testing.assert_allclose(cmd, outs[0][1], atol=1e-15)
+        win = rng.normal(0, 1, 90)
+        wins = [win.copy() for _ in range(3)]
+        vel = bool(trial % 2)  # value: positions (9,) with velocity, else a whole frame (18,)
+        value = raw[:3].repeat(3) if vel else rng.normal(0, 1, 18)
+        for w_, f in zip(wins, (fo.shift_in, fo.shift_in_py, fo.shift_in_np), strict=True):
+            f(w_, 18, value, prev[:3].repeat(3), vel)
+        np.testing.assert_array_equal(wins[0], wins[1])
+        np.testing.assert_array_equal(wins[0], wins[2])
+    for a in (np.ones(5), np.array([1.0, np.nan]), np.array([np.inf]), np.zeros(0)):
+        assert fo.all_finite(a) == fo.all_finite_py(a) == fo.all_finite_np(a)
+
+
+# -- robustness ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("backend", FAST)
+def test_missing_and_nonfinite_frames_are_held_and_filled(tmp_path, backend):
+    run = random_run(tmp_path)
+    frames = arm_motion(60)
+    policy = ReactivePolicy.from_run(run, backend)
+    clean = policy.run(frames)
+    policy.reset()
+    bad = {20: None, 21: [np.nan] * 9, 33: np.r_[frames[33][:8], np.inf]}
+    out = [policy.step(bad.get(t, f)) for t, f in enumerate(frames)]
+    for t in bad:
+        assert out[t].held and out[t].status == "held" and not out[t].updated
+        np.testing.assert_array_equal(out[t].command, out[t - 1].command)
+    assert {out[20].reason, out[21].reason, out[33].reason} == {"missing", "non-finite"}
+    assert out[22].filled == 2 and out[34].filled == 1
+    # the gaps were filled by linear interpolation: same as a stream fed those values
+    filled = frames.copy()
+    filled[20] = frames[19] + (frames[22] - frames[19]) / 3
+    filled[21] = frames[19] + 2 * (frames[22] - frames[19]) / 3
+    filled[33] = (frames[32] + frames[34]) / 2
+    policy.reset()
+    ref = policy.run(filled)
+    for t in range(4, len(frames)):
+        if t not in bad:
+            np.testing.assert_allclose(out[t].window, ref[t].window, atol=1e-12)
+            assert np.isfinite(out[t].command).all()
+    assert out[19].window is not None and np.array_equal(out[19].window, clean[19].window)
+    assert np.isfinite(policy.hidden_state).all()
+
+
+def test_reused_observation_buffer_and_read_only_results(tmp_path):
+    """Robot loops reuse one array for every frame: the policy must not alias it."""
+    run = random_run(tmp_path)
+    frames = arm_motion(20)
+    ref = ReactivePolicy.from_run(run, FAST[0], limits=None).run(frames)
+    pol = ReactivePolicy.from_run(run, FAST[0], limits=None)
+    buf = np.empty(9)
+    out = []
+    for f in frames:
+        buf[:] = f
+        out.append(pol.step(buf))
+    np.testing.assert_array_equal(out[-1].window, ref[-1].window)
+    with pytest.raises(ValueError, match="read-only"):
+        out[-1].command[0] = 1.0
+    with pytest.raises(ValueError, match="read-only"):
+        out[-1].window[0, 0] = 1.0
+
+
+def test_long_gap_restarts_the_window(tmp_path):
+    run = random_run(tmp_path)
+    policy = ReactivePolicy.from_run(run, FAST[0], max_gap=3)
+    frames = arm_motion(30)
+    out = [policy.step(None if 10 <= t < 15 else f) for t, f in enumerate(frames)]
+    assert out[15].restarted and out[15].warming_up and not out[15].updated
+    assert [r.updated for r in out[15:20]] == [False] * 4 + [True]
+    assert out[16].command is not None  # the last command is still held meanwhile
+
+
+def test_wrong_length_observation_names_the_layout(tmp_path):
+    policy = ReactivePolicy.from_run(random_run(tmp_path), FAST[0])
+    with pytest.raises(ObservationError, match=r"expects 9 values.*human\.shoulder\.x") as exc:
+        policy.step(np.zeros(18))
+    assert "human.wrist.z" in str(exc.value) and isinstance(exc.value, MoveintError)
+    with pytest.raises(ObservationError, match="not numeric"):
+        policy.step(["a"] * 9)
+    with pytest.raises(ObservationError, match="metres"):
+        policy.step(np.full(9, 250.0))  # millimetres
+    assert policy.step(np.zeros((3, 3))).status == "warming_up"  # (joints, xyz) is accepted
+
+
+def test_start_detection_waits_for_motion(tmp_path):
+    run = random_run(tmp_path)
+    motion = arm_motion(40)
+    still = np.repeat(motion[:1], 10, axis=0) + 1e-4  # tracker noise only
+    frames = np.concatenate([still, motion - motion[0] + still[-1]])
+    policy = ReactivePolicy.from_run(run, FAST[0], start_threshold=0.01)
+    out = policy.run(frames)
+    first = next(t for t, r in enumerate(out) if r.started)
+    assert all(r.status == "waiting" and r.command is None for r in out[:first])
+    moved = np.linalg.norm((frames - frames[0]).reshape(len(frames), 3, 3), axis=-1).max(-1)
+    assert moved[first] > 0.01 >= moved[first - 1]
+    # the stream starts at the last still frame: same as a plain policy fed from there
+    plain = ReactivePolicy.from_run(run, FAST[0]).run(frames[first - 1:])
+    np.testing.assert_allclose(out[-1].window, plain[-1].window, atol=1e-12)
+    policy.reset()
+    assert policy.step(frames[0]).status == "waiting"
+
+
+def test_command_smoothing_rate_limit_and_pepper_limits(tmp_path):
+    run = random_run(tmp_path, seed=3)
+    frames = arm_motion(60, seed=1) * 3.0
+    raw = ReactivePolicy.from_run(run, FAST[0], limits=None).run(frames)
+    for r in raw:
+        if r.updated:
+            np.testing.assert_array_equal(r.command, r.raw_command)
+    lo = np.array([v[0] for v in PEPPER_RIGHT_ARM_LIMITS.values()])
+    hi = np.array([v[1] for v in PEPPER_RIGHT_ARM_LIMITS.values()])
+    s, d = 0.6, 0.002
+    pol = ReactivePolicy.from_run(run, FAST[0], smoothing=s, max_delta=d)  # default: Pepper limits
+    out = pol.run(frames)
+    cmds = [r.command for r in out if r.command is not None]
+    assert all(((c >= lo) & (c <= hi)).all() for c in cmds)
+    assert any(r.clamped for r in out) == any(((r.raw_command < lo) | (r.raw_command > hi)).any()
+                                              for r in raw if r.updated)
+    steps = np.abs(np.diff(np.stack(cmds), axis=0))
+    assert steps.max() <= d + 1e-12 and any(r.rate_limited for r in out)
+    # smoothing alone: c_t = s c_{t-1} + (1 - s) raw_t
+    pol = ReactivePolicy.from_run(run, FAST[0], smoothing=s, limits=None)
+    out = [r for r in pol.run(frames) if r.updated]
+    for a, b in zip(out, out[1:], strict=False):
+        np.testing.assert_allclose(b.command, s * a.command + (1 - s) * b.raw_command, atol=1e-12)
+    custom = ReactivePolicy.from_run(run, FAST[0], limits={"RElbowRoll": (0.1, 0.2)})
+    assert all(0.1 <= r.command[3] <= 0.2 for r in custom.run(frames) if r.command is not None)
+    with pytest.raises(ValueError, match="unknown joints"):
+        ReactivePolicy.from_run(run, FAST[0], limits={"elbow": (0, 1)})
+
+
+@pytest.mark.parametrize("origin", ["shoulder_midpoint", "right_shoulder"])
+def test_skeleton_body_frame(tmp_path, origin):
+    """A rotated, shifted, y-up tracker skeleton gives the body-frame stream's predictions."""
+    run = random_run(tmp_path)
+    body = arm_motion(30)  # (T, 9) in a body frame (x fwd, y left, z up)
+    left = body[:, 0:3] + np.array([0.0, 0.34, 0.0])  # left shoulder beside the right one
+    offset = body[0, 0:3] + (np.array([0.0, 0.17, 0.0]) if origin == "shoulder_midpoint" else 0.0)
+    expected = (body.reshape(-1, 3, 3) - offset).reshape(-1, 9)
+    yaw = 0.7  # tracker frame: rotated about the vertical, y up, shifted, in millimetres
+    c, s = np.cos(yaw), np.sin(yaw)
+    turn = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    swap = np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0]])  # body z -> tracker y (y-up camera)
+    R = swap @ turn
+    shift = np.array([1.2, 0.9, 3.1])
+
+    def tracker(p: np.ndarray) -> np.ndarray:
+        return (p @ R.T + shift) * 1000.0
+
+    pol = ReactivePolicy.from_run(run, FAST[0], body_frame=BodyFrame(origin, up=(0, 1, 0),
+                                                                    scale=1e-3))
+    skel = [{"right_shoulder": tracker(b[0:3]), "right_elbow": tracker(b[3:6]),
+             "right_wrist": tracker(b[6:9]), "left_shoulder": tracker(ls), "head": None}
+            for b, ls in zip(body, left, strict=True)]
+    got = [pol.step_skeleton(k) for k in skel]
+    ref = ReactivePolicy.from_run(run, FAST[0]).run(expected)
+    np.testing.assert_allclose(got[-1].window, ref[-1].window, atol=1e-9)
+    assert pol.step_skeleton({**skel[0], "right_wrist": None}).held
+    with pytest.raises(ObservationError, match="lacks joints"):
+        pol.step_skeleton({"right_shoulder": [0, 0, 0]})
+
+
+def test_fast_backends_need_no_torch(tmp_path):
+    run = random_run(tmp_path)
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "import numpy as np\nfrom moveint.runtime import ReactivePolicy\n"
+            f"p = ReactivePolicy.from_run({str(run)!r}, 'numpy')\n"
+            "r = [p.step(np.full(9, 0.1) + i * 1e-3) for i in range(6)][-1]\n"
+            "assert r.updated and r.command.shape == (4,), r\nprint('ok')\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and "ok" in res.stdout, res.stderr
+
+
+# -- CLI -----------------------------------------------------------------------------------------
+def run_cli(argv: list[str]) -> int:
+    """The runtime's subcommands behind a parser built like moveint.cli's."""
+    p = argparse.ArgumentParser(prog="moveint")
+    sub = p.add_subparsers(dest="command", required=True)
+    data_dir = argparse.ArgumentParser(add_help=False)
+    data_dir.add_argument("--data-dir", default=None)
+    add_commands(sub, data_dir)
+    args = p.parse_args(argv)
+    try:
+        args.func(args)
+    except MoveintError as exc:
+        print(f"moveint: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def test_play_cli_reports_latency_error_and_agreement(pepper_run, yumi_run, data_dir, capsys):
+    assert run_cli(["play", str(pepper_run), "--dataset", "nuisi-pepper", "--trajectory", "3",
+                    "--data-dir", str(data_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "median" in out and "p99" in out and "Table II window measure (rad^2)" in out
+    diff = float(out.split("max |streamed - batch| = ")[1].split()[0])
+    assert diff < 1e-5
+    assert run_cli(["play", str(yumi_run), "--trajectory", "1", "--data-dir", str(data_dir)]) == 0
+    out = capsys.readouterr().out
+    assert "fed at 100 Hz" in out and float(out.split("batch| = ")[1].split()[0]) < 1e-5
+    assert run_cli(["play", str(pepper_run), "--trajectory", "99", "--data-dir",
+                    str(data_dir)]) == 2
+    assert "trajectories 0..10" in capsys.readouterr().err

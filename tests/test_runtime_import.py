@@ -1,0 +1,173 @@
+"""Importing checkpoints of the original MoVEInt code (PROTOCOL.md §7), safely."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+import numpy as np
+import pytest
+import torch
+from test_runtime import run_cli
+from torch import nn
+
+from moveint.datasets import load
+from moveint.errors import CheckpointError
+from moveint.evaluation.evaluate import evaluate
+from moveint.runtime import ReactivePolicy, import_checkpoint
+from moveint.training.moveint_method import load_model
+
+
+class OriginalLayout(nn.Module):
+    """The layout PROTOCOL.md §7 describes, written from that text (not from our model)."""
+
+    def __init__(self, I: int, O: int, Z: int = 5, N: int = 3, hidden=(40, 20)) -> None:  # noqa: E741
+        super().__init__()
+        h1, h2 = hidden
+        self.N, self.Z = N, Z
+        self.human_encoder = nn.Module()
+        he = self.human_encoder
+        he.human_encoder = nn.Sequential(nn.Linear(I, h1), nn.LeakyReLU(), nn.Linear(h1, h2),
+                                         nn.LeakyReLU())
+        he.human_mean = nn.Sequential(nn.Linear(h2, N * Z), nn.LeakyReLU())
+        he.human_logstd = nn.Sequential(nn.Linear(h2, N * Z), nn.LeakyReLU())
+        he.human_rnn = nn.GRU(h2, N * Z, num_layers=1, batch_first=True)
+        he.segment_logits = nn.Sequential(nn.Linear(N * Z, N), nn.Softmax(-1))
+        self.robot_encoder = nn.Sequential(nn.Linear(O, h1), nn.LeakyReLU(), nn.Linear(h1, h2),
+                                           nn.LeakyReLU())
+        self.robot_mean = nn.Sequential(nn.Linear(h2, Z), nn.LeakyReLU())
+        self.robot_std = nn.Linear(h2, Z)
+        self.robot_decoder = nn.Sequential(nn.Linear(Z, h2), nn.LeakyReLU(), nn.Linear(h2, h1),
+                                           nn.LeakyReLU(), nn.Linear(h1, O), nn.LeakyReLU())
+
+    @torch.no_grad()
+    def predict(self, x: torch.Tensor) -> torch.Tensor:
+        """Windows (K, I) of one trajectory -> decoded combined mean (K, O), GRU from zero."""
+        he = self.human_encoder
+        feat = he.human_encoder(x)
+        mu = he.human_mean(feat).reshape(-1, self.N, self.Z)
+        out, _ = he.human_rnn(feat[None])
+        alpha = he.segment_logits(out[0])
+        return self.robot_decoder((mu * alpha[..., None]).sum(1))
+
+
+def write_original(path, I=90, O=20, dataset="NuiSIPepper", seed=0, **args_over):  # noqa: ANN001, E741
+    torch.manual_seed(seed)
+    model = OriginalLayout(I, O)
+    with torch.no_grad():  # push the decoder's output into both LeakyReLU regions
+        model.robot_decoder[4].bias.add_(torch.tensor([0.3, -0.3]).repeat(O // 2))
+    opt = torch.optim.AdamW(model.parameters(), lr=5e-4)
+    args = argparse.Namespace(results="./logs/x", seed=1234, dataset=dataset, model="RMDVAE",
+                              latent_dim=5, num_components=3, std_reg=1e-6, hidden_sizes=[40, 20],
+                              ckpt=None, activation="LeakyReLU", grad_clip=None, epochs=400,
+                              lr=5e-4, mce_samples=10, beta=0.001)
+    for k, v in args_over.items():
+        setattr(args, k, v)
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "epoch": 399,
+                "args": args}, path)
+    return model
+
+
+def test_import_matches_the_original_forward(tmp_path):
+    ref = write_original(tmp_path / "final_399.pth")
+    run = import_checkpoint(tmp_path / "final_399.pth", "nuisi-pepper", tmp_path / "run")
+    model, cfg = load_model(run)
+    assert cfg["model"]["head_activation"] and cfg["model"]["decoder_output_activation"]
+    assert cfg["imported"]["epoch"] == 399 and cfg["imported"]["args"]["dataset"] == "NuiSIPepper"
+    x = torch.randn(40, 90) * 0.3
+    want = ref.predict(x)
+    assert (want < 0).any() and (want > 0).any()
+    torch.testing.assert_close(model.predict(x)["robot"], want, atol=1e-5, rtol=1e-5)
+    # the streaming runtime runs it too (its own kernels, from the safetensors weights)
+    pol = ReactivePolicy.from_run(run, "numpy", limits=None)
+    frames = np.random.default_rng(0).normal(0, 0.1, (30, 9))
+    got = [r.window.reshape(-1) for r in pol.run(frames) if r.updated]
+    feats = np.concatenate([frames, np.diff(frames, axis=0, prepend=frames[:1])], 1)
+    windows = np.stack([feats[k:k + 5].reshape(-1) for k in range(26)])
+    np.testing.assert_allclose(np.stack(got), ref.predict(torch.as_tensor(
+        windows, dtype=torch.float32)).numpy(), atol=1e-5)
+
+
+def test_import_cli_then_evaluate_and_play(tmp_path, data_dir, capsys):
+    write_original(tmp_path / "orig.pth")
+    assert run_cli(["import-checkpoint", str(tmp_path / "orig.pth"), "--out",
+                    str(tmp_path / "run")]) == 0  # dataset taken from args.dataset
+    assert "nuisi-pepper: 90 -> 20" in capsys.readouterr().out
+    result = evaluate(tmp_path / "run", "test", data_dir, save=False)
+    assert len(result.scores) == 4 and all(np.isfinite(s.mean) for s in result.scores)
+    assert run_cli(["play", str(tmp_path / "run"), "--trajectory", "0", "--data-dir",
+                    str(data_dir)]) == 0
+    assert float(capsys.readouterr().out.split("batch| = ")[1].split()[0]) < 1e-5
+    # an existing run is not overwritten
+    assert run_cli(["import-checkpoint", str(tmp_path / "orig.pth"), "--out",
+                    str(tmp_path / "run")]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_checkpoint_of_another_dataset_names_both(tmp_path):
+    write_original(tmp_path / "hhi.pth", O=90, dataset="NuiSIHH")
+    with pytest.raises(CheckpointError) as exc:
+        import_checkpoint(tmp_path / "hhi.pth", "nuisi-pepper", tmp_path / "run")
+    msg = str(exc.value)
+    assert "target 90" in msg and "target 20" in msg and "nuisi-pepper" in msg
+    assert "NuiSIHH" in msg and "hhi.pth" in msg
+    assert not (tmp_path / "run").exists()
+    # same shapes, other dataset (30 Hz NuiSI vs 20 Hz Bütepage): refused as well
+    write_original(tmp_path / "bp.pth", dataset="BuetepagePepper")
+    with pytest.raises(CheckpointError, match="BuetepagePepper.*buetepage-pepper.*nuisi-pepper"):
+        import_checkpoint(tmp_path / "bp.pth", "nuisi-pepper", tmp_path / "run")
+
+
+def test_inconsistent_or_foreign_files_are_refused(tmp_path):
+    write_original(tmp_path / "bad.pth", latent_dim=7)
+    with pytest.raises(CheckpointError, match="args.latent_dim = 7 but the weights have 5"):
+        import_checkpoint(tmp_path / "bad.pth", None, tmp_path / "r1")
+    torch.save({"weights": [1, 2]}, tmp_path / "other.pth")
+    with pytest.raises(CheckpointError, match="no 'model' state dict"):
+        import_checkpoint(tmp_path / "other.pth", "nuisi-pepper", tmp_path / "r2")
+    (tmp_path / "junk.pth").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="junk.pth"):
+        import_checkpoint(tmp_path / "junk.pth", "nuisi-pepper", tmp_path / "r3")
+
+
+class _WritesFile:
+    def __init__(self, path):  # noqa: ANN001
+        self.path = path
+
+    def __reduce__(self):  # noqa: ANN204
+        return (exec, (f"open({str(self.path)!r}, 'w').write('pwned')",))
+
+
+class _RunsCommand:
+    def __init__(self, cmd):  # noqa: ANN001
+        self.cmd = cmd
+
+    def __reduce__(self):  # noqa: ANN204
+        return (os.system, (self.cmd,))
+
+
+@pytest.mark.parametrize("kind", ["file", "command"])
+def test_malicious_checkpoint_is_rejected_and_nothing_runs(tmp_path, kind, capsys):
+    marker = tmp_path / "marker"
+    payload = _WritesFile(marker) if kind == "file" else _RunsCommand(f"touch {marker}")
+    model = OriginalLayout(90, 20)
+    torch.save({"model": model.state_dict(), "epoch": 1, "args": payload}, tmp_path / "evil.pth")
+    with pytest.raises(CheckpointError, match=r"evil\.pth: refused to load") as exc:
+        import_checkpoint(tmp_path / "evil.pth", "nuisi-pepper", tmp_path / "run")
+    assert ("builtins.exec" if kind == "file" else "system") in str(exc.value)
+    assert run_cli(["import-checkpoint", str(tmp_path / "evil.pth"), "--dataset", "nuisi-pepper",
+                    "--out", str(tmp_path / "run")]) == 2
+    assert "refused to load" in capsys.readouterr().err
+    assert not marker.exists() and not (tmp_path / "run").exists()
+
+
+def test_real_data_stream_of_imported_model_matches_batch(tmp_path, data_dir):
+    write_original(tmp_path / "o.pth", seed=2)
+    run = import_checkpoint(tmp_path / "o.pth", "nuisi-pepper", tmp_path / "run")
+    model, _ = load_model(run)
+    traj = load("nuisi-pepper", "test", data_dir)[5]
+    x, _ = traj.samples()
+    ref = model.predict(torch.as_tensor(x, dtype=torch.float32))["robot"].numpy()
+    pol = ReactivePolicy.from_run(run, "auto")
+    got = np.stack([r.window.reshape(-1) for r in pol.run(traj.human[:, :9]) if r.updated])
+    np.testing.assert_allclose(got[: len(ref)], ref, atol=1e-5, rtol=0)
