@@ -209,6 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     from moveint.runtime.commands import add_commands as runtime_commands
 
     runtime_commands(sub, data_dir)
+
+    from moveint.viz.commands import add_commands as viz_commands
+
+    viz_commands(sub, data_dir)
     return p
 
 

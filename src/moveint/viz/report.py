@@ -1,0 +1,250 @@
+"""One self-contained HTML page about runs: Table II beside the paper, curves, Fig. 4 per action.
+
+Everything is inline (CSS, base64 PNG images); the page loads nothing and links nowhere, so it
+can be mailed or attached to an issue as a single file.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+from PIL import Image
+
+import moveint
+from moveint.datasets import InteractionDataset
+from moveint.errors import MoveintError
+from moveint.evaluation.evaluate import EvalResult, score
+from moveint.evaluation.paper import paper_value
+from moveint.evaluation.reproduce import SeedSummary, summarise
+from moveint.training.methods import load_predictor
+from moveint.viz.data import from_prediction, load_split, resolve_data_dir
+from moveint.viz.figures import figure_for, plot_training_curves
+
+REPORT_DPI = 80
+
+
+@dataclass
+class RunReport:
+    """What the report shows about one run."""
+
+    run: Path
+    config: dict
+    result: EvalResult
+    curves_png: bytes | None = None
+    curves_note: str = ""
+    figures: list[tuple[str, str, bytes]] = field(default_factory=list)  # (action, caption, png)
+
+
+def figure_png(fig: Figure, dpi: float | None = None, compact: bool = True) -> bytes:
+    """PNG bytes of ``fig`` (``figsize * dpi`` pixels); ``compact``: a 256-colour palette (~4x smaller)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi or fig.dpi, facecolor="white")
+    if not compact:
+        return buf.getvalue()
+    img = Image.open(io.BytesIO(buf.getvalue())).convert("RGB")
+    img = img.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    img.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
+def _img(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _pm(mean: float | None, std: float | None = None, digits: int = 3) -> str:
+    if mean is None or not np.isfinite(mean):
+        return "–"
+    if std is None:
+        return f"{mean:.{digits}f}"
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def _ratio(ours: float, paper: float | None) -> str:
+    return f"{ours / paper:.2f}" if paper else "–"
+
+
+def analyse_run(run: str | os.PathLike, split: str = "test",
+                data_dir: str | os.PathLike | None = None, figures: bool = True,
+                dpi: float = REPORT_DPI, partner_distance: float | None = None,
+                _cache: dict | None = None) -> RunReport:
+    """Predict every trajectory of ``split`` once: Table II scores, curves, one figure per action."""
+    run = Path(run)
+    predictor = load_predictor(run)
+    cfg = predictor.config
+    key = (cfg.get("dataset"), split, str(resolve_data_dir(cfg, data_dir)))
+    cache = _cache if _cache is not None else {}
+    if key not in cache:
+        cache[key] = load_split(cfg, split, data_dir)
+    ds: InteractionDataset = cache[key]
+    outs = [predictor.predict_trajectory(t, ds.info) for t in ds]
+    method = str(cfg.get("method", "moveint"))
+    result = EvalResult(str(run), ds.name, split, ds.info.error_unit,
+                        score(ds, [o["robot"] for o in outs]), method)
+    rep = RunReport(run, cfg, result)
+    try:
+        rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
+    except MoveintError as exc:
+        rep.curves_note = str(exc)
+    if figures:
+        actions = ds.actions
+        for a, name in enumerate(ds.info.action_names):
+            hits = np.flatnonzero(actions == a)
+            if not len(hits):
+                continue
+            i = int(hits[0])
+            tp = from_prediction(outs[i], ds[i], ds, i, method)
+            fig = figure_for(tp, partner_distance, dpi=dpi)
+            caption = (f"{ds.name}, {split} trajectory {i} (the first of action '{name}', "
+                       f"{ds[i].length} frames)")
+            rep.figures.append((name, caption, figure_png(fig)))
+    return rep
+
+
+_CSS = """
+body { font-family: -apple-system, 'Segoe UI', Helvetica, Arial, sans-serif; margin: 2em auto;
+       max-width: 1450px; padding: 0 1em; color: #222; }
+h1 { font-size: 1.6em; } h2 { font-size: 1.3em; border-bottom: 1px solid #ccc; margin-top: 2em; }
+h3 { font-size: 1.1em; margin-top: 1.5em; }
+table { border-collapse: collapse; margin: .6em 0 1em; font-size: .92em; }
+th, td { border: 1px solid #ccc; padding: .3em .7em; text-align: right; }
+th { background: #f2f2f2; } td:first-child, th:first-child { text-align: left; }
+.meta { color: #555; font-size: .9em; } .note { color: #666; font-style: italic; }
+figure { margin: 1em 0 2em; } figcaption { color: #444; font-size: .9em; margin-top: .3em; }
+img { max-width: 100%; height: auto; border: 1px solid #eee; }
+.better { color: #0a6e0a; } .worse { color: #a33; }
+"""
+
+
+def _cls(ours: float, paper: float | None) -> str:
+    if not paper:
+        return ""
+    return ' class="better"' if ours <= paper else ' class="worse"'
+
+
+def _run_table(r: EvalResult) -> str:
+    rows = []
+    for s in r.scores:
+        p = paper_value(r.dataset, s.action, r.method)
+        rows.append(f"<tr><td>{html.escape(s.action)}</td><td>{s.trajectories}</td><td>{s.windows}</td>"
+                    f"<td{_cls(s.mean, p[0] if p else None)}>{_pm(s.mean, s.std)}</td>"
+                    f"<td>{_pm(*p) if p else '–'}</td><td>{_ratio(s.mean, p[0] if p else None)}</td></tr>")
+    return ("<table><tr><th>action</th><th>trajectories</th><th>windows</th>"
+            f"<th>ours: mean ± std ({html.escape(r.unit)})</th><th>paper Table II ({html.escape(r.method)})"
+            "</th><th>ours / paper</th></tr>" + "".join(rows) + "</table>")
+
+
+def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
+    r0 = results[0]
+    out = []
+    for s in rows:
+        p = paper_value(r0.dataset, s.action, r0.method)
+        per = " ".join(f"{v:.3f}" for v in s.per_seed)
+        out.append(f"<tr><td>{html.escape(s.action)}</td><td{_cls(s.mean, s.paper)}>{_pm(s.mean, s.std)}</td>"
+                   f"<td>{per}</td><td>{_pm(*p) if p else '–'}</td><td>{_ratio(s.mean, s.paper)}</td>"
+                   f"<td>{_pm(s.original)}</td><td>{_ratio(s.mean, s.original)}</td></tr>")
+    return ("<table><tr><th>action</th><th>ours: mean ± std across runs</th><th>per-run means</th>"
+            "<th>paper Table II</th><th>ours / paper</th><th>original code, from scratch</th>"
+            "<th>ours / original</th></tr>" + "".join(out) + "</table>")
+
+
+def _describe(cfg: dict) -> str:
+    train = cfg.get("train", {})
+    bits = [f"method <b>{html.escape(str(cfg.get('method', 'moveint')))}</b>",
+            f"dataset <b>{html.escape(str(cfg.get('dataset')))}</b>"]
+    for k in ("epochs", "seed", "lr", "lr_schedule"):
+        if k in train:
+            bits.append(f"{k} {html.escape(str(train[k]))}")
+    if "refit" in cfg:
+        bits.append(f"refit on all training trajectories for {cfg['refit'].get('epochs')} epochs "
+                    "(chosen on the validation split)")
+    model = cfg.get("model", {})
+    if "num_components" in model:
+        bits.append(f"{model['num_components']} components, latent {model.get('latent_dim')}")
+    data = cfg.get("data", {}) or {}
+    if data.get("sha256"):
+        bits.append(f"data sha256 {html.escape(str(data['sha256'])[:12])}…")
+    return ", ".join(bits)
+
+
+def render_html(reports: list[RunReport], title: str = "moveint report") -> str:
+    """The report page for already analysed runs."""
+    split = reports[0].result.split if reports else "test"
+    now = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}"
+             f"</title><style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>",
+             f"<p class='meta'>moveint {moveint.__version__}, generated {now}; {len(reports)} run(s), "
+             f"Table II measure on the <b>{html.escape(split)}</b> split (PROTOCOL.md §3: per window the "
+             "squared error summed over coordinates, averaged over joints and frames; windows pooled "
+             "per action; Cartesian rows ×100 = the paper's 'cm', joint angles in rad²). "
+             "Paper values: the MoVEInt paper's Table II for the run's method. Green: at or below the "
+             "paper, red: above.</p>"]
+    groups: dict[tuple[str, str], list[RunReport]] = {}
+    for rep in reports:
+        groups.setdefault((rep.result.dataset, rep.result.method), []).append(rep)
+    multi = {k: g for k, g in groups.items() if len(g) > 1}
+    if multi:
+        parts.append("<h2>Across runs (seeds)</h2>")
+        for (dataset, method), g in multi.items():
+            results = [r.result for r in g]
+            parts.append(f"<h3>{html.escape(dataset)} · {html.escape(method)} — {len(g)} runs, mean ± "
+                         f"std (population) of the per-run means ({html.escape(results[0].unit)})</h3>")
+            parts.append(_seed_table(summarise(results), results))
+            parts.append("<p class='meta'>runs: " + ", ".join(html.escape(str(r.run)) for r in g) + "</p>")
+    for rep in reports:
+        r = rep.result
+        parts.append(f"<h2>{html.escape(r.dataset)} · {html.escape(r.method)} — "
+                     f"{html.escape(str(rep.run))}</h2>")
+        parts.append(f"<p class='meta'>{_describe(rep.config)}</p>")
+        parts.append(f"<h3>Table II measure per action ({html.escape(r.split)} split)</h3>")
+        parts.append(_run_table(r))
+        parts.append("<h3>Training curves</h3>")
+        if rep.curves_png is not None:
+            parts.append(f"<figure>{_img(rep.curves_png, 'training curves')}<figcaption>Every term "
+                         "of history.jsonl per epoch (a refit run also shows its selection run, "
+                         "dashed).</figcaption></figure>")
+        else:
+            parts.append(f"<p class='note'>{html.escape(rep.curves_note)}</p>")
+        if rep.figures:
+            parts.append("<h3>One trajectory per action (the paper's Fig. 4 layout)</h3>")
+        for action, caption, png in rep.figures:
+            parts.append(f"<figure>{_img(png, f'{r.dataset} {action}')}<figcaption>"
+                         f"{html.escape(caption)}. Human red, generated robot blue, ground truth "
+                         "black, mixture components green / magenta / orange.</figcaption></figure>")
+    parts.append("</body></html>\n")
+    return "\n".join(parts)
+
+
+def write_report(runs: Sequence[str | os.PathLike], out: str | os.PathLike = "report.html",
+                 data_dir: str | os.PathLike | None = None, split: str = "test", *,
+                 figures: bool = True, dpi: float = REPORT_DPI,
+                 partner_distance: float | None = None, title: str = "moveint report") -> Path:
+    """Write one self-contained HTML page about ``runs``; returns its path.
+
+    Per run: the Table II measure per action beside the paper's value, the training curves and
+    (``figures``) the Fig. 4 layout for the first trajectory of each action. Several runs of one
+    dataset and method are also summarised across runs (mean ± std of the per-run means).
+    """
+    if not runs:
+        raise ValueError("write_report needs at least one run directory")
+    cache: dict = {}
+    reports = [analyse_run(r, split, data_dir, figures, dpi, partner_distance, cache) for r in runs]
+    path = Path(out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(render_html(reports, title), encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+__all__ = ["RunReport", "analyse_run", "figure_png", "render_html", "write_report"]
