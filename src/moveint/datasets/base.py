@@ -34,6 +34,9 @@ class DatasetInfo:
     source: str = ""
     window: int = WINDOW
     robot_is_cartesian: bool = False
+    # True when velocities were differenced at source_rate before resampling (HRI-Yumi); False
+    # when taken at sample_rate (after any resampling). The runtime follows the same rule.
+    velocity_before_resampling: bool = False
 
     @property
     def input_dim(self) -> int:

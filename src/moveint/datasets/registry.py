@@ -90,7 +90,8 @@ _SPECS: list[DatasetSpec] = [
                             url=f"{UPSTREAM}/buetepage_hr/traj_data.npz",
                             sha256="08adeecdcae6ea83b141f4c1bd2c00bf980457d0688581e67611e70839fe2c80",
                             source="Bütepage et al. 2020 HRI-Yumi, preprocessed by "
-                            "souljaboy764/phd_utils@b6a72a3 (GPL-3.0)", **_COMMON, **_joints(7)),
+                            "souljaboy764/phd_utils@b6a72a3 (GPL-3.0)", velocity_before_resampling=True,
+                            **_COMMON, **_joints(7)),
                 formats.buetepage_yumi),
     DatasetSpec(DatasetInfo(name="buetepage-hhi", description="Bütepage et al. human-human, "
                             "100 -> 20 Hz; generate person 2's arm (Cartesian)",

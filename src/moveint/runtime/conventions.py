@@ -30,9 +30,6 @@ from moveint.datasets.base import DatasetInfo
 from moveint.datasets.retarget import PEPPER_JOINTS
 from moveint.errors import DataError
 
-# Datasets whose velocities were taken at the recording rate, *before* resampling.
-VELOCITY_BEFORE_RESAMPLING = frozenset({"buetepage-yumi"})
-
 # Pepper's right-arm joint limits (rad), in the order of PEPPER_JOINTS (Aldebaran/SoftBank
 # Pepper joint table): RShoulderPitch, RShoulderRoll, RElbowYaw, RElbowRoll.
 PEPPER_RIGHT_ARM_LIMITS: dict[str, tuple[float, float]] = {
@@ -97,7 +94,7 @@ class RateConvention:
 
 def velocity_rate(info: DatasetInfo) -> float:
     """The rate whose per-frame differences the training velocities are (table above)."""
-    return info.source_rate if info.name in VELOCITY_BEFORE_RESAMPLING else info.sample_rate
+    return info.source_rate if info.velocity_before_resampling else info.sample_rate
 
 
 def rate_convention(info: DatasetInfo, input_rate: float | None = None,
@@ -125,7 +122,7 @@ def rate_convention(info: DatasetInfo, input_rate: float | None = None,
             f"{info.name}: input at {rate:g} Hz is slower than the model's {model_rate:g} Hz "
             f"(step {num}/{den} < 1); feed frames at {model_rate:g} Hz or faster (e.g. "
             f"{info.source_rate:g} Hz, the recording rate)")
-    stage = "input" if info.name in VELOCITY_BEFORE_RESAMPLING else "model"
+    stage = "input" if info.velocity_before_resampling else "model"
     return RateConvention(model_rate, velocity_rate(info), stage, rate, num, den)
 
 
