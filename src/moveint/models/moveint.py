@@ -8,7 +8,6 @@ robot window.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -17,11 +16,12 @@ from torch import nn
 
 from moveint.models import losses
 from moveint.models.blocks import head, mlp, reparameterize, std_from_logstd
+from moveint.models.config import JsonConfig
 from moveint.models.fast_gru import FastGRU
 
 
 @dataclass
-class MoVEIntConfig:
+class MoVEIntConfig(JsonConfig):
     """Architecture and loss settings (PROTOCOL.md §5 defaults)."""
 
     input_dim: int
@@ -49,22 +49,6 @@ class MoVEIntConfig:
             kw.update(hidden=(80, 40), latent_dim=10)
         kw.update(overrides)
         return cls(**kw)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["hidden"] = list(self.hidden)
-        return d
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> MoVEIntConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown MoVEInt config keys {sorted(unknown)}")
-        d = dict(d)
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
-        return cls(**d)
 
 
 class MDNOutput(NamedTuple):
