@@ -14,9 +14,13 @@ nn.LSTM layout and gate order (i, f, g, o)::
 with ``weight_ih = [W_ii; W_if; W_ig; W_io]`` (4H, I), ``weight_hh`` (4H, H), ``bias_ih``,
 ``bias_hh`` (4H,).
 
-Why: autograd over nn.LSTM's CPU kernel costs ~5.5 ms forward + backward for one 273-step
-sequence of the TDM (22 -> 42); here only the two recurrences are sequential loops and
-everything else is a few batched (T, 4H) tensor ops (~0.6 ms with numba).
+Why: the TDM / HRI stages run an LSTM over a whole trajectory per optimizer step. Measured on
+this project's CPU (one thread, torch 2.13), nn.LSTM's forward + backward over a 273-step
+sequence (22 -> 42) costs 2.4-5.5 ms depending on load, i.e. it is NOT the bottleneck it is for
+nn.GRU; these loops are on par with it (within ~10 %, a little faster on short sequences). The
+gate nonlinearities are scalar libm calls that do not vectorise; tanh from one exp
+(``_tanh_exp``) cut the forward loop by about a third. Kept because it is exact, tested against
+nn.LSTM, and has the same interface as ``FastGRU``.
 
 Backends for the two loops (same scheme as ``fast_gru``):
   * ``"numba"``: scalar loops JIT-compiled with ``numba.njit(cache=True)`` (optional dependency);
@@ -53,6 +57,18 @@ Backend = Literal["auto", "numba", "numpy", "torch"]
 #   backward_loop(d_out (T,H), d_hT (H,), d_cT (H,), c0, cell, acts, w_hh)
 #       -> dpre (T,4H) = dL/d(gate pre-activations), dh0 (H,), dc0 (H,)
 # ----------------------------------------------------------------------------------------------
+def _tanh_exp(x: float) -> float:
+    """tanh from one exp (numba's libm tanh costs ~3x an exp); a series near 0, rel. err < 1e-14."""
+    a = abs(x)
+    if a < 0.004:
+        a2 = a * a
+        r = a * (1.0 - a2 * (1.0 / 3.0 - a2 * (2.0 / 15.0 - a2 * (17.0 / 315.0))))
+    else:
+        e = math.exp(-2.0 * a)
+        r = (1.0 - e) / (1.0 + e)
+    return r if x >= 0 else -r
+
+
 def _forward_loop_scalar(gx: np.ndarray, h0: np.ndarray, c0: np.ndarray, w_hh: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Scalar-loop forward (numba kernel)."""
@@ -73,10 +89,10 @@ def _forward_loop_scalar(gx: np.ndarray, h0: np.ndarray, c0: np.ndarray, w_hh: n
         for j in range(H):
             i = 1.0 / (1.0 + math.exp(-pre[j]))
             f = 1.0 / (1.0 + math.exp(-pre[H + j]))
-            g = math.tanh(pre[2 * H + j])
+            g = _tanh_exp(pre[2 * H + j])
             o = 1.0 / (1.0 + math.exp(-pre[3 * H + j]))
             cj = f * c[j] + i * g
-            tc = math.tanh(cj)
+            tc = _tanh_exp(cj)
             acts[t, j], acts[t, H + j], acts[t, 2 * H + j], acts[t, 3 * H + j] = i, f, g, o
             acts[t, 4 * H + j] = tc
             cell[t, j] = cj
@@ -164,6 +180,7 @@ def _backward_loop_numpy(d_out: np.ndarray, d_hT: np.ndarray, d_cT: np.ndarray,
 
 _LOOPS = {"numpy": (_forward_loop_numpy, _backward_loop_numpy)}
 if numba is not None:
+    _tanh_exp = numba.njit(cache=True, inline="always")(_tanh_exp)  # the kernels call this
     _LOOPS["numba"] = (
         numba.njit(cache=True)(_forward_loop_scalar),
         numba.njit(cache=True)(_backward_loop_scalar),
