@@ -44,8 +44,9 @@ def pepper_right_arm(shoulder: np.ndarray, elbow: np.ndarray, wrist: np.ndarray)
     u = np.asarray(elbow, np.float64) - np.asarray(shoulder, np.float64)
     f = np.asarray(wrist, np.float64) - np.asarray(elbow, np.float64)
     roll_e = np.clip(_angle(u, f), _EPS, _LIM)
-    roll_s = np.clip(np.arcsin(np.minimum(u[:, 1], -_EPS) / np.linalg.norm(u, axis=-1)),
-                     -_LIM, -_EPS)
+    # the ratio leaves [-1, 1] only for an upper arm shorter than _EPS (a tracking glitch)
+    ratio = np.clip(np.minimum(u[:, 1], -_EPS) / np.linalg.norm(u, axis=-1), -1.0, 1.0)
+    roll_s = np.clip(np.arcsin(ratio), -_LIM, -_EPS)
     pitch = np.arctan2(np.maximum(u[:, 0], 0.0), u[:, 2]) - np.pi / 2
     fx = np.zeros_like(f)
     fx[:, 0] = np.linalg.norm(f, axis=-1)
