@@ -78,4 +78,6 @@ def predict_dataset(predictor: Predictor, ds: InteractionDataset) -> list[dict[s
 def _load_builtin() -> None:
     # Importing a method module registers it; kept lazy so `moveint data ...` stays fast.
     import moveint.training.buetepage_method  # noqa: F401
+    import moveint.training.hmm_gmr_method  # noqa: F401
+    import moveint.training.mild_method  # noqa: F401
     import moveint.training.moveint_method  # noqa: F401

@@ -1,0 +1,178 @@
+"""Classic HMM-GMR (observation space, no networks) behind the common method interface.
+
+Model selection: the number of states K and the covariance shrinkage n0 are chosen on the
+validation split (``split_validation`` of the train split, the same trajectories every method
+validates on; the test split is never loaded), by the unweighted mean over actions of the
+Table II measure. The chosen setting is then refitted on ALL training trajectories with the
+same seed. ``epochs`` is accepted for the common interface and recorded, but EM runs to
+convergence (``max_iter``).
+
+Run directory: config.json, hmm.npz (numeric arrays), selection.jsonl (one line per grid
+point, re-used on resume), state.pt ({"finished": True}).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import moveint
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
+from moveint.datasets.safe_npz import load_npz
+from moveint.errors import CheckpointError
+from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.models import hmm_gmr as H
+from moveint.training import checkpoint as ck
+from moveint.training.methods import Method, register
+
+HMM_FILE = "hmm.npz"
+SELECTION = "selection.jsonl"
+STATES_GRID = (1, 2, 4, 8, 16)
+SHRINKAGE_GRID = (1.0, 10.0, 100.0)
+
+
+def _blas_threads(n: int):  # noqa: ANN202 - a context manager
+    """Limit BLAS threads (threadpoolctl, if installed): on 2 shared cores one thread is ~3x
+    faster per EM iteration than OpenBLAS's default."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        import contextlib
+
+        return contextlib.nullcontext()
+    return threadpool_limits(limits=n, user_api="blas")
+
+
+def _save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    ck._atomic(Path(path), write)
+
+
+def _joint(ds: InteractionDataset) -> list[np.ndarray]:
+    return [np.hstack(ds.samples(i)) for i in range(len(ds))]
+
+
+def validation_error(model: H.HMMGMR, val: InteractionDataset) -> float:
+    """Unscaled Table II measure on ``val``, mean over actions of the per-action means."""
+    info = val.info
+    errs = []
+    for i in range(len(val)):
+        x, y = val.samples(i)
+        errs.append(window_errors(model.predict(x)["robot"], y, info.window, info.error_groups,
+                                  info.error_coords))
+    return mean_of_actions(pool_by_action(errs, val.actions, info.action_names))
+
+
+def fit_hmm_gmr(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,
+                data_dir: str | os.PathLike | None = None, resume: bool = True,
+                progress: bool = True, states: tuple[int, ...] | list[int] = STATES_GRID,
+                shrinkage: tuple[float, ...] | list[float] = SHRINKAGE_GRID,
+                val_fraction: float = 0.15, val_seed: int = 0, num_threads: int = 1,
+                **model_kw: Any) -> Path:
+    """Select (K, n0) on the validation split, refit on all training trajectories, save.
+
+    ``states`` / ``shrinkage``: the grid; ``model_kw``: other ``HMMGMRConfig`` fields.
+    """
+    with _blas_threads(num_threads):
+        return _fit(dataset, Path(run_dir), seed, epochs, data_dir, resume, progress,
+                    states, shrinkage, val_fraction, val_seed, model_kw)
+
+
+def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.PathLike | None,
+         resume: bool, progress: bool, states: tuple[int, ...] | list[int],
+         shrinkage: tuple[float, ...] | list[float], val_fraction: float, val_seed: int,
+         model_kw: dict[str, Any]) -> Path:
+    ds = load(dataset, "train", data_dir)
+    train = {"seed": seed, "epochs": epochs, "states": [int(k) for k in states],
+             "shrinkage": [float(s) for s in shrinkage], "val_fraction": val_fraction,
+             "val_seed": val_seed}
+    if (run / ck.CONFIG).exists():
+        if not resume:
+            raise CheckpointError(f"{run} already holds a run; pass resume=True to continue it")
+        saved = ck.load_json(run / ck.CONFIG)
+        if saved.get("method") != "hmm-gmr" or saved.get("dataset") != ds.name:
+            raise CheckpointError(f"{run} holds a '{saved.get('method')}' run on "
+                                  f"'{saved.get('dataset')}', not hmm-gmr on '{ds.name}'")
+        if (run / ck.STATE).exists() and ck.load_state(run / ck.STATE).get("finished"):
+            return run
+        train = saved["train"]
+    fit, val = split_validation(ds, train["val_fraction"], train["val_seed"])
+    base = dict(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim, dataset=ds.name,
+                window=ds.info.window, **model_kw)
+    config = {"method": "hmm-gmr", "dataset": ds.name,
+              "dims": [ds.info.input_dim, ds.info.target_dim], "train": train,
+              "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+              "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
+              "deviation": "", "versions": {"moveint": moveint.__version__,
+                                            "numpy": np.__version__,
+                                            "python": platform.python_version()}}
+    run.mkdir(parents=True, exist_ok=True)
+    if not (run / ck.CONFIG).exists():
+        ck.save_json(run / ck.CONFIG, config)
+        (run / SELECTION).unlink(missing_ok=True)
+    done = {}
+    if (run / SELECTION).exists():
+        for line in (run / SELECTION).read_text().splitlines():
+            row = json.loads(line)
+            done[(row["num_states"], row["shrinkage"])] = row
+    seqs_fit = _joint(fit)
+    for k in train["states"]:
+        for n0 in train["shrinkage"]:
+            if (k, n0) in done:
+                continue
+            t0 = time.perf_counter()
+            model = H.fit(seqs_fit, H.HMMGMRConfig(num_states=k, shrinkage=n0, **base), seed)
+            row = {"num_states": k, "shrinkage": n0, "val_error": validation_error(model, val),
+                   "em_iterations": len(model.log_likelihood),
+                   "seconds": time.perf_counter() - t0}
+            done[(k, n0)] = row
+            with open(run / SELECTION, "a") as f:
+                f.write(json.dumps(row) + "\n")
+            if progress:
+                print(f"  hmm-gmr {ds.name}: K={k:<3} n0={n0:<6g} val={row['val_error']:.4g} "
+                      f"({row['seconds']:.0f} s)", flush=True)
+    best = min(done.values(), key=lambda r: (r["val_error"], r["num_states"], r["shrinkage"]))
+    cfg = H.HMMGMRConfig(num_states=best["num_states"], shrinkage=best["shrinkage"], **base)
+    t0 = time.perf_counter()
+    model = H.fit(_joint(ds), cfg, seed)  # refit on all training trajectories
+    config["model"] = cfg.to_dict()
+    config["selected"] = {**best, "refit_seconds": time.perf_counter() - t0,
+                          "refit_em_iterations": len(model.log_likelihood)}
+    _save_npz(run / HMM_FILE, model.to_arrays())
+    ck.save_json(run / ck.CONFIG, config)
+    ck.save_state(run / ck.STATE, {"finished": True, "epoch": 0})
+    return run
+
+
+class HMMGMRPredictor:
+    def __init__(self, model: H.HMMGMR, config: dict[str, Any]) -> None:
+        self.model, self.config = model, config
+
+    def predict_trajectory(self, traj: Trajectory, info: DatasetInfo) -> dict[str, np.ndarray]:
+        x, _ = traj.samples(info.window)
+        return self.model.predict(x)
+
+
+def load_hmm_gmr(run_dir: str | os.PathLike) -> HMMGMRPredictor:
+    run = Path(run_dir)
+    cfg = ck.load_json(run / ck.CONFIG)
+    if cfg.get("method") != "hmm-gmr" or "model" not in cfg:
+        raise CheckpointError(f"{run}: not a finished hmm-gmr run directory")
+    model = H.HMMGMR.from_arrays(H.HMMGMRConfig.from_dict(cfg["model"]),
+                                 load_npz(run / HMM_FILE))
+    return HMMGMRPredictor(model, cfg)
+
+
+register(Method("hmm-gmr", "Classic HMM-GMR in observation space: one HMM over [human window; "
+                "robot window], online forward variable, GMR (no networks)", fit_hmm_gmr,
+                load_hmm_gmr))
+
+__all__ = ["HMMGMRPredictor", "fit_hmm_gmr", "load_hmm_gmr", "validation_error"]

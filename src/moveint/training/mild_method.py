@@ -1,0 +1,524 @@
+"""MILD (BASELINES.md §A) behind the common method interface: HHI stage, HRI stage, wiring.
+
+Which stage a dataset gets (``fit(dataset, run_dir, seed=s)``):
+
+- a human-human dataset (``nuisi-hhi``, ``buetepage-hhi``, ``synthetic``): the HHI stage
+  (§A2) IS the model; prediction = GMR of person 2's latent, decoded by the shared VAE.
+- ``nuisi-pepper`` / ``buetepage-pepper``: the HRI stage (§A3) on top of the HHI stage of
+  ``nuisi-hhi`` / ``buetepage-hhi`` with the same seed, trained (or re-used when finished) in
+  ``hhi_run`` (default: the sibling ``<run_dir>/../mild-hhi-seed<s>``). Its human VAE and
+  HMMs are copied into the HRI run (self-contained) and the source is named in config.json
+  ``human_model``.
+- ``buetepage-yumi``: published with a Bütepage-HHI human model; those data are not on these
+  machines, so by default the first stage is trained on the Yumi demonstrations themselves,
+  with the ROBOT as the second agent (its own stage-1 VAE, D = 35, since a shared VAE cannot
+  take both layouts). ``hhi_dataset="buetepage-hhi"`` restores the published wiring when that
+  file is present. The deviation is recorded in config.json ``deviation``.
+
+Defaults: variant 2 without ``--cov-cond``. The variant behind MoVEInt's MILD column is not
+determinable (§A5); variant 2 is the authors' parser default, it is the simplest variant that
+trains the robot decoder on what it decodes at test time (GMR means of the human latent), and
+cov-cond is off in the parser and in every published command. Measured on nuisi-pepper (seed 0):
+v1 is worse than predicting the training mean, v2 and v3 match the paper, cov-cond changes
+v2 by < 2 %. Training uses ALL training
+trajectories and ends at the last epoch, as published (no model selection);
+``val_fraction > 0`` holds out a validation split (``split_validation``) and logs its error per
+epoch, for diagnostics only.
+
+Run directory::
+
+    config.json  model.safetensors (networks)  hmm.npz (per-action HMMs, numeric arrays)
+    state.pt (resume state: epoch, optimizer, networks, HMMs, "finished")  history.jsonl
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+import moveint
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
+from moveint.datasets.safe_npz import load_npz
+from moveint.errors import CheckpointError
+from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.models import mild as M
+from moveint.models.gmr import HMM, transition_only_forward
+from moveint.training import checkpoint as ck
+from moveint.training.methods import Method, register
+from moveint.training.trainer import epoch_seed
+
+HMM_FILE = "hmm.npz"
+# HRI dataset -> the human-human dataset of its published HHI stage (§A5)
+PUBLISHED_HHI = {"nuisi-pepper": "nuisi-hhi", "buetepage-pepper": "buetepage-hhi",
+                 "buetepage-yumi": "buetepage-hhi"}
+# ... and where we deviate by default because that dataset is not on these machines
+DEFAULT_HHI = {**PUBLISHED_HHI, "buetepage-yumi": "buetepage-yumi"}
+FROM_SCRATCH = ("the published NuiSI HHI model started from a Bütepage-HHI checkpoint (VAE and "
+                "AdamW state); trained from scratch here")
+
+
+@dataclass
+class MILDTrain:
+    """Optimisation settings (§A2/§A3: AdamW lr 5e-4, wd 0.01, 400 epochs, 1 trajectory/step)."""
+
+    seed: int = 0
+    epochs: int = 400
+    lr: float = 5e-4
+    weight_decay: float = 0.01
+    variant: int = 2
+    cov_cond: bool = False
+    val_fraction: float = 0.0  # 0: all training trajectories, as published
+    val_seed: int = 0
+    num_threads: int = 1
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> MILDTrain:
+        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
+
+
+def stage_of(info: DatasetInfo) -> str:
+    """"hhi" for human-human datasets (the partner has the human layout), "hri" otherwise."""
+    if info.name in PUBLISHED_HHI:
+        return "hri"
+    if info.robot_is_cartesian and info.input_dim == info.target_dim:
+        return "hhi"
+    raise CheckpointError(f"MILD has no published wiring for '{info.name}'")
+
+
+def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Numeric arrays to an .npz file, atomically (read back with ``load_npz``)."""
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    ck._atomic(Path(path), write)
+
+
+def _sha256(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _tensors(ds: InteractionDataset) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    out = []
+    for i in range(len(ds)):
+        x, y = ds.samples(i)
+        out.append((torch.as_tensor(x, dtype=torch.float32),
+                    torch.as_tensor(y, dtype=torch.float32)))
+    return out
+
+
+def _hmm_arrays(hmms: list[HMM], epoch: int) -> dict[str, np.ndarray]:
+    return {**M.stack_hmms(hmms), "epoch": np.array(epoch)}
+
+
+def _val_error(net: M.MILD, hmms: list[HMM], val: InteractionDataset,
+               data: list[tuple[torch.Tensor, torch.Tensor]]) -> float:
+    info = val.info
+    errs = [window_errors(M.predict(net, hmms[t.action], x)["robot"], y.numpy(), info.window,
+                          info.error_groups, info.error_coords)
+            for t, (x, y) in zip(val, data, strict=True)]
+    return mean_of_actions(pool_by_action(errs, val.actions, info.action_names))
+
+
+class _Run:
+    """Run-directory bookkeeping shared by both stages: config, resume, per-epoch saving."""
+
+    def __init__(self, run: Path, resume: bool, dataset: str) -> None:
+        self.run = run
+        self.saved: dict[str, Any] | None = None
+        if (run / ck.CONFIG).exists():
+            if not resume:
+                raise CheckpointError(f"{run} already holds a run; pass resume=True to continue "
+                                      "it, or choose a new directory")
+            self.saved = ck.load_json(run / ck.CONFIG)
+            if self.saved.get("method") != "mild" or self.saved.get("dataset") != dataset:
+                raise CheckpointError(f"{run} holds a '{self.saved.get('method')}' run on "
+                                      f"'{self.saved.get('dataset')}', not mild on '{dataset}'")
+        self.state = ck.load_state(run / ck.STATE) if (run / ck.STATE).exists() else None
+
+    @property
+    def finished(self) -> bool:
+        return bool(self.state and self.state.get("finished"))
+
+    def start(self, config: dict[str, Any]) -> None:
+        if self.saved is None:
+            self.run.mkdir(parents=True, exist_ok=True)
+            ck.save_json(self.run / ck.CONFIG, config)
+            (self.run / ck.HISTORY).unlink(missing_ok=True)
+        elif self.state is not None:  # drop rows of an epoch that was cut short
+            path = self.run / ck.HISTORY
+            if path.exists():
+                rows = [r for r in path.read_text().splitlines()
+                        if r and json.loads(r)["epoch"] <= self.state["epoch"]]
+                path.write_text("".join(r + "\n" for r in rows))
+
+    def save_epoch(self, epoch: int, finished: bool, net: M.MILD, opt: torch.optim.Optimizer,
+                   hmms: list[HMM], row: dict[str, Any]) -> None:
+        """Artifacts first, the resume state last (a kill in between redoes the epoch)."""
+        ck.save_weights(self.run / ck.BEST, net.state_dict(), {"epoch": str(epoch)})
+        save_npz(self.run / HMM_FILE, _hmm_arrays(hmms, epoch))
+        with open(self.run / ck.HISTORY, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        ck.save_state(self.run / ck.STATE, {
+            "epoch": epoch, "finished": finished, "optimizer": opt.state_dict(),
+            "model": {k: v.detach().clone() for k, v in net.state_dict().items()},
+            "hmm": {k: torch.from_numpy(v) for k, v in M.stack_hmms(hmms).items()}})
+
+
+def _base_config(ds: InteractionDataset, cfg: M.MILDConfig, tr: MILDTrain,
+                 fit: InteractionDataset, val: InteractionDataset) -> dict[str, Any]:
+    return {"method": "mild", "dataset": ds.name, "dims": [cfg.input_dim, cfg.target_dim],
+            "stage": cfg.stage, "model": cfg.to_dict(), "train": tr.to_dict(),
+            "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+            "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
+            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
+                         "numpy": np.__version__, "python": platform.python_version()}}
+
+
+def _split(ds: InteractionDataset, tr: MILDTrain) -> tuple[InteractionDataset, InteractionDataset]:
+    if tr.val_fraction > 0:
+        return split_validation(ds, tr.val_fraction, tr.val_seed)
+    return ds.subset(range(len(ds)), "fit"), ds.subset([], "val")
+
+
+def _bar(progress: bool, total: int, start: int, desc: str):  # noqa: ANN202
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=start, desc=desc, unit="ep")
+
+
+# ---- HHI stage (§A2) -------------------------------------------------------------------------
+
+def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,
+              data_dir: str | os.PathLike | None = None, resume: bool = True,
+              progress: bool = True, val_fraction: float = 0.0, num_threads: int = 1,
+              lr: float = 5e-4, deviation: list[str] | None = None, **model_kw: Any) -> Path:
+    """The HHI stage: shared human VAE (or, for an HRI dataset, human + second-agent VAEs) and
+    one HMM per action over [z¹; z²], rebuilt after every epoch (§A2)."""
+    run = Path(run_dir)
+    ds = load(dataset, "train", data_dir)
+    r = _Run(run, resume, ds.name)
+    if r.saved is not None:
+        cfg = M.MILDConfig.from_dict(r.saved["model"])
+        tr = MILDTrain.from_dict(r.saved["train"])
+    else:
+        shared = ds.info.input_dim == ds.info.target_dim and ds.info.robot_is_cartesian
+        cfg = M.MILDConfig(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim,
+                           stage="hhi", shared=shared, num_actions=len(ds.info.action_names),
+                           dataset=ds.name, window=ds.info.window, **model_kw)
+        tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, val_fraction=val_fraction,
+                       num_threads=num_threads)
+    if r.finished:
+        return run
+    fit, val = _split(ds, tr)
+    config = _base_config(ds, cfg, tr, fit, val)
+    config["deviation"] = "; ".join(deviation or [])
+    r.start(config)
+
+    torch.set_num_threads(tr.num_threads)
+    torch.manual_seed(tr.seed)
+    net = M.MILD(cfg)
+    opt = torch.optim.AdamW(net.parameters(), lr=tr.lr, weight_decay=tr.weight_decay)
+    start, hmms = 0, None
+    if r.state is not None:
+        net.load_state_dict(r.state["model"])
+        opt.load_state_dict(r.state["optimizer"])
+        hmms = M.unstack_hmms({k: v.numpy() for k, v in r.state["hmm"].items()})
+        start = r.state["epoch"] + 1
+    data, val_data = _tensors(fit), _tensors(val)
+    actions = fit.actions
+    z = cfg.latent_dim
+    blocks = (slice(0, z), slice(z, 2 * z))
+    gen = torch.Generator()
+    bar = _bar(progress, tr.epochs, start, f"mild hhi {ds.name}")
+    try:
+        for epoch in range(start, tr.epochs):
+            t0 = time.perf_counter()
+            order = np.random.default_rng(epoch_seed(tr.seed, epoch, 0)).permutation(len(fit))
+            gen.manual_seed(epoch_seed(tr.seed, epoch, 1))
+            priors: dict[int, list[tuple[torch.Tensor, torch.Tensor]]] = {}
+            if epoch > 0 and hmms is not None:  # epoch 0 has no KL term
+                for a in np.unique(actions):
+                    t_max = max(len(data[i][0]) for i in np.flatnonzero(actions == a))
+                    priors[int(a)] = [M.state_priors(hmms[a], t_max, b, cfg.prior_steps)
+                                      for b in blocks]
+            sums = np.zeros(3)
+            net.train()
+            for i in order:
+                x1, x2 = data[i]
+                t = len(x1)
+                mu1, std1 = net.human.encode(x1)
+                mu2, std2 = net.second.encode(x2)
+                z1 = M.mc_latents(mu1, std1, cfg.mc_samples, gen)  # (11, T, Z)
+                z2 = M.mc_latents(mu2, std2, cfg.mc_samples, gen)
+                recon = (M.reconstruction_sum(net.human.decode(z1), x1)
+                         + M.reconstruction_sum(net.second.decode(z2), x2))
+                kl1 = kl2 = None
+                if priors:
+                    (m1, c1), (m2, c2) = priors[int(actions[i])]
+                    kl1 = M.kl_diag_full(mu1, std1, m1[:t], c1[:t])
+                    kl2 = M.kl_diag_full(mu2, std2, m2[:t], c2[:t])
+                loss = M.hhi_loss(recon, kl1, kl2, cfg.beta)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                sums += [loss.item(), recon.item(),
+                         0.0 if kl1 is None else (kl1.mean() + kl2.mean()).item()]
+            # §A2 "HMM refit": after EVERY epoch, a new HMM per action on posterior means
+            net.eval()
+            hmms, infos = [], []
+            for a in range(cfg.num_actions):
+                idx = np.flatnonzero(actions == a)
+                seqs = [np.hstack([M.encode_mean(net.human, data[i][0]),
+                                   M.encode_mean(net.second, data[i][1])]) for i in idx]
+                hmm, info = M.fit_hmm(seqs, cfg)
+                hmms.append(hmm)
+                infos.append(info)
+            finished = epoch == tr.epochs - 1
+            row = {"epoch": epoch, **dict(zip(("loss", "recon", "kl"),
+                                              (sums / len(order)).tolist(), strict=True)),
+                   "em_iterations": [i.iterations for i in infos],
+                   "em_converged": [i.converged for i in infos],
+                   "em_log_likelihood": [i.log_likelihood[-1] for i in infos]}
+            if len(val):
+                row["val_error"] = _val_error(net, hmms, val, val_data)
+            row["seconds"] = time.perf_counter() - t0
+            r.save_epoch(epoch, finished, net, opt, hmms, row)
+            if bar is not None:
+                bar.set_postfix(loss=f"{row['loss']:.4g}", kl=f"{row['kl']:.3g}", refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return run
+
+
+# ---- HRI stage (§A3) -------------------------------------------------------------------------
+
+def _human_model(hhi_run: Path, hhi_dataset: str, seed: int, epochs: int
+                 ) -> tuple[dict[str, Any], dict[str, torch.Tensor], list[HMM], dict[str, Any]]:
+    cfg = ck.load_json(hhi_run / ck.CONFIG)
+    if cfg.get("method") != "mild" or cfg.get("stage") != "hhi" or cfg["dataset"] != hhi_dataset:
+        raise CheckpointError(f"{hhi_run} is not a MILD HHI-stage run on '{hhi_dataset}'")
+    got = (cfg["train"].get("seed"), cfg["train"].get("epochs"))
+    if got != (seed, epochs):
+        raise CheckpointError(f"{hhi_run} was trained with seed/epochs {got}, not "
+                              f"{(seed, epochs)}; pass another hhi_run")
+    if not (hhi_run / ck.STATE).exists() or not ck.load_state(hhi_run / ck.STATE).get("finished"):
+        raise CheckpointError(f"{hhi_run}: the HHI stage has not finished")
+    weights = ck.load_weights(hhi_run / ck.BEST)
+    hmms = M.unstack_hmms(load_npz(hhi_run / HMM_FILE))
+    source = {"run": str(hhi_run.resolve()), "dataset": hhi_dataset, "seed": seed,
+              "epochs": epochs, "model_sha256": _sha256(hhi_run / ck.BEST),
+              "hmm_sha256": _sha256(hhi_run / HMM_FILE)}
+    return cfg, weights, hmms, source
+
+
+def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,
+              data_dir: str | os.PathLike | None = None, resume: bool = True,
+              progress: bool = True, variant: int = 2, cov_cond: bool = False,
+              hhi_run: str | os.PathLike | None = None, hhi_dataset: str | None = None,
+              val_fraction: float = 0.0, num_threads: int = 1, lr: float = 5e-4) -> Path:
+    """The HRI stage (§A3): frozen human VAE + HMMs of an HHI-stage run, new robot VAE."""
+    run = Path(run_dir)
+    ds = load(dataset, "train", data_dir)
+    r = _Run(run, resume, ds.name)
+    if r.finished:
+        return run
+    if r.saved is not None:
+        tr = MILDTrain.from_dict(r.saved["train"])
+        hm = r.saved["human_model"]
+        hhi_path, hhi_dataset = Path(hm["run"]), hm["dataset"]
+    else:
+        tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
+                       val_fraction=val_fraction, num_threads=num_threads)
+        hhi_dataset = hhi_dataset or DEFAULT_HHI[ds.name]
+        hhi_path = Path(hhi_run) if hhi_run is not None else run.parent / f"mild-hhi-seed{seed}"
+    deviation = [FROM_SCRATCH] if hhi_dataset == "nuisi-hhi" else []
+    if hhi_dataset != PUBLISHED_HHI[ds.name]:
+        deviation.append(f"human VAE + HMMs trained on '{hhi_dataset}' (published: "
+                         f"'{PUBLISHED_HHI[ds.name]}', not available here); its first stage "
+                         "uses the robot as the second agent, with its own VAE")
+    if r.saved is None:  # train or re-use the HHI stage (same seed and epochs)
+        train_hhi(hhi_dataset, hhi_path, seed=tr.seed, epochs=tr.epochs, data_dir=data_dir,
+                  resume=True, progress=progress, val_fraction=tr.val_fraction,
+                  num_threads=tr.num_threads, lr=tr.lr, deviation=deviation)
+    hcfg, hweights, hmms, source = _human_model(hhi_path, hhi_dataset, tr.seed, tr.epochs)
+    if r.saved is not None and source["model_sha256"] != r.saved["human_model"]["model_sha256"]:
+        raise CheckpointError(f"{hhi_path} changed since {run} started; start a new run")
+    h = M.MILDConfig.from_dict(hcfg["model"])
+    cfg = M.MILDConfig(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim, stage="hri",
+                       shared=False, hidden=h.hidden, latent_dim=h.latent_dim,
+                       num_states=h.num_states, num_actions=h.num_actions, beta=h.beta,
+                       mc_samples=h.mc_samples, std_floor=h.std_floor, activation=h.activation,
+                       cov_reg=h.cov_reg, prior_steps=h.prior_steps, variant=tr.variant,
+                       cov_cond=tr.cov_cond, dataset=ds.name, window=ds.info.window)
+    if h.input_dim != cfg.input_dim:
+        raise CheckpointError(f"{hhi_path}: human VAE takes {h.input_dim}, not {cfg.input_dim}")
+    fit, val = _split(ds, tr)
+    if (hcfg["data"]["sha256"] == ds.info.sha256
+            and hcfg["splits"]["fit"] != [t.index for t in fit]):
+        raise CheckpointError(f"{hhi_path} was fitted on other trajectories of the same file "
+                              f"than {run} (val_fraction differs?)")
+    config = _base_config(ds, cfg, tr, fit, val)
+    config["human_model"] = source
+    config["deviation"] = "; ".join(deviation)
+    r.start(config)
+
+    torch.set_num_threads(tr.num_threads)
+    torch.manual_seed(tr.seed)
+    net = M.MILD(cfg)
+    net.human.load_state_dict({k[len("human."):]: v for k, v in hweights.items()
+                               if k.startswith("human.")})
+    net.human.requires_grad_(False)
+    net.human.eval()
+    assert net.robot is not None
+    opt = torch.optim.AdamW(net.robot.parameters(), lr=tr.lr, weight_decay=tr.weight_decay)
+    start = 0
+    if r.state is not None:
+        net.load_state_dict(r.state["model"])
+        opt.load_state_dict(r.state["optimizer"])
+        start = r.state["epoch"] + 1
+    data, val_data = _tensors(fit), _tensors(val)
+    actions = fit.actions
+    z = cfg.latent_dim
+    with torch.no_grad():  # the human side is frozen: its posteriors are constants
+        post = [net.human.encode(x) for x, _ in data]
+    post_np = [(m.double().numpy(), s.double().numpy()) for m, s in post]
+    priors, alphas = {}, {}
+    for a in np.unique(actions):  # k_t and alpha_t once (the HMMs are never refit, §A3)
+        t_max = max(len(data[i][0]) for i in np.flatnonzero(actions == a))
+        priors[int(a)] = M.state_priors(hmms[a], t_max, slice(z, 2 * z), cfg.prior_steps)
+        alphas[int(a)] = transition_only_forward(hmms[a].pi, hmms[a].A,
+                                                 max(t_max, cfg.prior_steps))[:t_max]
+    robot = net.robot
+    gen = torch.Generator()
+    bar = _bar(progress, tr.epochs, start, f"mild hri v{cfg.variant} {ds.name}")
+    try:
+        for epoch in range(start, tr.epochs):
+            t0 = time.perf_counter()
+            order = np.random.default_rng(epoch_seed(tr.seed, epoch, 0)).permutation(len(fit))
+            gen.manual_seed(epoch_seed(tr.seed, epoch, 1))
+            sums = np.zeros(4)
+            robot.train()
+            for i in order:
+                x_h, x_r = data[i]
+                a, t = int(actions[i]), len(x_r)
+                mu_r, std_r = robot.encode(x_r)
+                recon = M.reconstruction_sum(robot.decode(
+                    M.mc_latents(mu_r, std_r, cfg.mc_samples, gen)), x_r)
+                cond = recon.new_zeros(())
+                if cfg.variant > 1:
+                    mu_h, std_h = post[i]
+                    obs_cov = post_np[i][1] ** 2 if cfg.cov_cond else None
+                    if cfg.variant == 2:
+                        zh = M.mc_latents(mu_h, std_h, cfg.mc_samples, gen).double().numpy()
+                        zc = M.cond_latents_v2(zh, alphas[a][:t], hmms[a], obs_cov)
+                    else:
+                        eps = torch.randn((cfg.mc_samples, t, z), generator=gen).double().numpy()
+                        zc = M.cond_latents_v3(post_np[i][0], alphas[a][:t], hmms[a], obs_cov,
+                                               eps)
+                    cond = M.reconstruction_sum(
+                        robot.decode(torch.as_tensor(zc, dtype=torch.float32)), x_r)
+                kl = None
+                if epoch > 0:
+                    m_p, c_p = priors[a]
+                    kl = M.kl_diag_full(mu_r, std_r, m_p[:t], c_p[:t])
+                loss = M.hri_loss(recon, cond, kl, cfg.beta)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                opt.step()
+                sums += [loss.item(), recon.item(), cond.item(),
+                         0.0 if kl is None else kl.sum().item()]
+            finished = epoch == tr.epochs - 1
+            row = {"epoch": epoch, **dict(zip(("loss", "recon", "cond", "kl"),
+                                              (sums / len(order)).tolist(), strict=True))}
+            if len(val):
+                net.eval()
+                row["val_error"] = _val_error(net, hmms, val, val_data)
+            row["seconds"] = time.perf_counter() - t0
+            r.save_epoch(epoch, finished, net, opt, hmms, row)
+            if bar is not None:
+                bar.set_postfix(loss=f"{row['loss']:.4g}", cond=f"{row['cond']:.3g}",
+                                refresh=False)
+                bar.update(1)
+    finally:
+        if bar is not None:
+            bar.close()
+    return run
+
+
+# ---- the common interface --------------------------------------------------------------------
+
+class MILDPredictor:
+    """§A4 online prediction with the HMM of the trajectory's TRUE action."""
+
+    def __init__(self, model: M.MILD, hmms: list[HMM], config: dict[str, Any]) -> None:
+        self.model, self.hmms, self.config = model, hmms, config
+
+    def predict_trajectory(self, traj: Trajectory, info: DatasetInfo) -> dict[str, np.ndarray]:
+        x, _ = traj.samples(info.window)
+        return M.predict(self.model, self.hmms[traj.action],
+                         torch.as_tensor(x, dtype=torch.float32))
+
+
+def load_mild(run_dir: str | os.PathLike) -> MILDPredictor:
+    """The predictor of a MILD run directory (either stage)."""
+    run = Path(run_dir)
+    cfg = ck.load_json(run / ck.CONFIG)
+    if cfg.get("method") != "mild":
+        raise CheckpointError(f"{run}: method '{cfg.get('method')}' is not mild")
+    model = M.MILD(M.MILDConfig.from_dict(cfg["model"]))
+    try:
+        model.load_state_dict(ck.load_weights(run / ck.BEST))
+    except RuntimeError as exc:
+        raise CheckpointError(f"{run / ck.BEST}: weights do not fit the config ({exc})") from exc
+    model.eval()
+    return MILDPredictor(model, M.unstack_hmms(load_npz(run / HMM_FILE)), cfg)
+
+
+def fit_mild(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,
+             data_dir: str | os.PathLike | None = None, resume: bool = True,
+             progress: bool = True, **kw: Any) -> Path:
+    """Train MILD for ``dataset`` (HHI stage, or HRI stage on top of one; see the module doc).
+
+    Keywords: ``variant`` (1/2/3, default 2), ``cov_cond`` (False), ``hhi_run`` (path of the
+    HHI-stage run to train or re-use; default ``<run_dir>/../mild-hhi-seed<seed>``),
+    ``hhi_dataset`` (Yumi: "buetepage-yumi" by default, "buetepage-hhi" as published),
+    ``val_fraction`` (0.0), ``num_threads`` (1), ``lr`` (5e-4; both stages). HHI datasets also
+    take MILDConfig overrides (e.g. ``num_states``).
+    """
+    from moveint.datasets import info as dataset_info
+
+    info = dataset_info(dataset)
+    if stage_of(info) == "hhi":
+        hri_only = {k: kw.pop(k) for k in ("variant", "cov_cond", "hhi_run", "hhi_dataset")
+                    if k in kw}
+        if any(v not in (None, False, 2) for v in hri_only.values()):
+            raise ValueError(f"{sorted(hri_only)} apply to MILD's HRI stage, not to '{dataset}' "
+                             "(its HHI stage has no variant)")
+        return train_hhi(dataset, run_dir, seed=seed, epochs=epochs, data_dir=data_dir,
+                         resume=resume, progress=progress, deviation=[FROM_SCRATCH]
+                         if dataset == "nuisi-hhi" else [], **kw)
+    return train_hri(dataset, run_dir, seed=seed, epochs=epochs, data_dir=data_dir,
+                     resume=resume, progress=progress, **kw)
+
+
+register(Method("mild", "MILD (Prasad et al. 2023): VAE + one HMM per action over the joint "
+                "latent, GMR with the online forward variable", fit_mild, load_mild))
+
+__all__ = ["MILDPredictor", "MILDTrain", "fit_mild", "load_mild", "train_hhi", "train_hri"]
