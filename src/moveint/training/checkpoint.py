@@ -80,6 +80,16 @@ def save_state(path: Path, state: dict[str, Any]) -> None:
     _atomic(Path(path), lambda tmp: torch.save(state, tmp))
 
 
+def save_npz(path: Path, arrays: dict[str, Any]) -> None:
+    """Numeric arrays to an .npz file, atomically (read back with ``datasets.safe_npz.load_npz``)."""
+    import numpy as np
+
+    def write(tmp: str) -> None:
+        with open(tmp, "wb") as f:
+            np.savez(f, **arrays)
+    _atomic(Path(path), write)
+
+
 def load_state(path: Path) -> dict[str, Any]:
     # weights_only: the resume state holds only tensors, numbers, strings, lists and dicts.
     return torch.load(path, map_location="cpu", weights_only=True)

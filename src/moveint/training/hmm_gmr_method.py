@@ -49,13 +49,6 @@ def _blas_threads(n: int):  # noqa: ANN202 - a context manager
     return threadpool_limits(limits=n, user_api="blas")
 
 
-def _save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-    ck._atomic(Path(path), write)
-
-
 def _joint(ds: InteractionDataset) -> list[np.ndarray]:
     return [np.hstack(ds.samples(i)) for i in range(len(ds))]
 
@@ -146,7 +139,7 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
     config["model"] = cfg.to_dict()
     config["selected"] = {**best, "refit_seconds": time.perf_counter() - t0,
                           "refit_em_iterations": len(model.log_likelihood)}
-    _save_npz(run / HMM_FILE, model.to_arrays())
+    ck.save_npz(run / HMM_FILE, model.to_arrays())
     ck.save_json(run / ck.CONFIG, config)
     ck.save_state(run / ck.STATE, {"finished": True, "epoch": 0})
     return run

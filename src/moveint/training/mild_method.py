@@ -96,14 +96,6 @@ def stage_of(info: DatasetInfo) -> str:
     raise CheckpointError(f"MILD has no published wiring for '{info.name}'")
 
 
-def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Numeric arrays to an .npz file, atomically (read back with ``load_npz``)."""
-    def write(tmp: str) -> None:
-        with open(tmp, "wb") as f:
-            np.savez(f, **arrays)
-    ck._atomic(Path(path), write)
-
-
 def _sha256(path: Path) -> str:
     import hashlib
 
@@ -168,7 +160,7 @@ class _Run:
                    hmms: list[HMM], row: dict[str, Any]) -> None:
         """Artifacts first, the resume state last (a kill in between redoes the epoch)."""
         ck.save_weights(self.run / ck.BEST, net.state_dict(), {"epoch": str(epoch)})
-        save_npz(self.run / HMM_FILE, _hmm_arrays(hmms, epoch))
+        ck.save_npz(self.run / HMM_FILE, _hmm_arrays(hmms, epoch))
         with open(self.run / ck.HISTORY, "a") as f:
             f.write(json.dumps(row) + "\n")
         ck.save_state(self.run / ck.STATE, {
