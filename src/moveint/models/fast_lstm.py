@@ -32,21 +32,14 @@ Backends for the two loops (same scheme as ``fast_gru``):
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 from torch.autograd.function import once_differentiable
 
-try:
-    import numba
-except ImportError:  # optional fast path
-    numba = None
-
-HAVE_NUMBA: bool = numba is not None
-
-Backend = Literal["auto", "numba", "numpy", "torch"]
+from moveint.models import jit
+from moveint.models.jit import HAVE_NUMBA, Backend, numba  # noqa: F401  (HAVE_NUMBA re-exported)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -246,17 +239,7 @@ def _lstm_sequence_torch(x: Tensor, h0: Tensor, c0: Tensor, weight_ih: Tensor, w
 
 def resolve_backend(backend: Backend, x: Tensor) -> str:
     """Concrete backend for `x`: "auto" -> numba | numpy on CPU float32/64, else torch."""
-    fast_ok = x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64)
-    if backend == "auto":
-        return ("numba" if HAVE_NUMBA else "numpy") if fast_ok else "torch"
-    if backend == "torch":
-        return backend
-    if backend not in _LOOPS:
-        raise ValueError(f"backend {backend!r} unavailable (numba installed: {HAVE_NUMBA})")
-    if not fast_ok:
-        raise ValueError(f"backend {backend!r} needs CPU float32/float64, got {x.device} "
-                         f"{x.dtype}")
-    return backend
+    return jit.resolve_backend(backend, x, _LOOPS)
 
 
 def lstm_sequence(x: Tensor, state: tuple[Tensor, Tensor] | None, weight_ih: Tensor,
