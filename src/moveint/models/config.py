@@ -3,11 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Self
+from typing import Any, ClassVar, Self
 
 
 class JsonConfig:
-    """Mixin for dataclass configs: ``to_dict`` (tuples as lists) and a strict ``from_dict``."""
+    """Mixin for dataclass configs: ``to_dict`` (tuples as lists) and ``from_dict``.
+
+    Model configs are strict (an unknown key means another model or version). Training configs
+    set ``strict_keys = False``: a run written by a newer version still resumes, and a setting
+    it does not know falls back to its default.
+    """
+
+    strict_keys: ClassVar[bool] = True
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)  # type: ignore[call-overload]
@@ -17,7 +24,9 @@ class JsonConfig:
     def from_dict(cls, d: dict[str, Any]) -> Self:
         fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
         unknown = set(d) - set(fields)
-        if unknown:
+        if not cls.strict_keys:
+            d = {k: v for k, v in d.items() if k in fields}
+        elif unknown:
             raise ValueError(f"unknown {cls.__name__} keys {sorted(unknown)}; the checkpoint "
                              "was written by another version or for another model")
         kw = dict(d)

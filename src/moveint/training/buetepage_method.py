@@ -23,7 +23,6 @@ Run directory: ``config.json``, ``last.safetensors`` + ``state.pt`` (checkpoint 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import json
 import math
@@ -33,7 +32,7 @@ import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -55,6 +54,7 @@ from moveint.models.buetepage import (
     vae_loss,
     vae_loss_grads,
 )
+from moveint.models.config import JsonConfig
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
 
@@ -75,8 +75,10 @@ RESULT_KEYS = ("seed", "epochs", "lr", "weight_decay", "batch_size", "beta", "va
 
 
 @dataclass
-class BuetepageTrainConfig:
+class BuetepageTrainConfig(JsonConfig):
     """Training settings (BASELINES.md §B2 / §B4 defaults)."""
+
+    strict_keys: ClassVar[bool] = False
 
     seed: int = 0
     epochs: int = 400  # per stage
@@ -98,14 +100,6 @@ class BuetepageTrainConfig:
     # same math, ~3x faster). False: autograd + torch.optim.AdamW everywhere (reference path).
     fast: bool = True
     checkpoint_every: int = 10  # epochs; and always at the end of a stage
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> BuetepageTrainConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names})
 
 
 # ----------------------------------------------------------------------------------------------

@@ -39,7 +39,7 @@ import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -50,6 +50,7 @@ from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
 from moveint.models import mild as M
+from moveint.models.config import JsonConfig
 from moveint.models.gmr import HMM, transition_only_forward
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
@@ -66,8 +67,10 @@ FROM_SCRATCH = ("the published NuiSI HHI model started from a Bütepage-HHI chec
 
 
 @dataclass
-class MILDTrain:
+class MILDTrain(JsonConfig):
     """Optimisation settings (§A2/§A3: AdamW lr 5e-4, wd 0.01, 400 epochs, 1 trajectory/step)."""
+
+    strict_keys: ClassVar[bool] = False
 
     seed: int = 0
     epochs: int = 400
@@ -78,13 +81,6 @@ class MILDTrain:
     val_fraction: float = 0.0  # 0: all training trajectories, as published
     val_seed: int = 0
     num_threads: int = 1
-
-    def to_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> MILDTrain:
-        return cls(**{k: v for k, v in d.items() if k in cls.__dataclass_fields__})
 
 
 def stage_of(info: DatasetInfo) -> str:

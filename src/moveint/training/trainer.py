@@ -16,7 +16,7 @@ import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -25,13 +25,16 @@ import moveint
 from moveint.datasets import InteractionDataset, load, split_validation
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
 
 
 @dataclass
-class TrainConfig:
+class TrainConfig(JsonConfig):
     """Optimisation settings (PROTOCOL.md §5 defaults) and model selection."""
+
+    strict_keys: ClassVar[bool] = False  # runs written before a setting existed take its default
 
     epochs: int = 400
     lr: float = 5e-4
@@ -56,14 +59,6 @@ class TrainConfig:
     # datasets); None: random initialisation
     init_from: str | None = None
     gru_backend: str = "auto"  # FastGRU kernels: auto (numba, else numpy) or torch (nn.GRU ops)
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
-        d = {"refit": False, **d}  # runs written before refit existed were single-phase
-        return cls(**{k: v for k, v in d.items() if k in {f.name for f in dataclasses.fields(cls)}})
 
 
 def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
