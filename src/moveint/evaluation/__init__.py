@@ -1,0 +1,1 @@
+"""Evaluation: the Table II measure, run evaluation, seeds, baselines compared, cross-validation."""

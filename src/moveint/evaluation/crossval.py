@@ -1,0 +1,88 @@
+"""Compare MoVEInt training settings without touching the test split: nested cross-validation.
+
+Each fold holds out a stratified share of the *training* trajectories (``split_validation``
+with seed ``100 + fold``, so folds differ from the default validation split). The setting under
+study is then trained on the remaining trajectories exactly as ``train`` does — including its own
+inner validation split and model selection — and scored on the held-out fold with the Table II
+measure. Paired comparisons (same fold, same seed) of two settings show whether a lever helps
+before anyone looks at test numbers. docs/reproduction.md lists what it measured.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from moveint.datasets import InteractionDataset, load, split_validation
+from moveint.evaluation.evaluate import score
+from moveint.evaluation.measure import ActionScore
+from moveint.models.moveint import MoVEIntConfig
+from moveint.training.moveint_method import load_model
+from moveint.training.trainer import TrainConfig, train
+
+
+@dataclass
+class FoldResult:
+    fold: int
+    seed: int
+    run: str
+    scores: list[ActionScore]  # on the held-out training trajectories of this fold
+
+    @property
+    def mean(self) -> float:
+        """Mean over actions of the per-action means (what model selection uses)."""
+        return float(np.mean([s.mean for s in self.scores]))
+
+
+def held_out_fold(ds: InteractionDataset, fold: int, fraction: float = 0.25
+                  ) -> tuple[InteractionDataset, InteractionDataset]:
+    """(inner, held) for ``fold`` of the training split; both keep split name ``train``."""
+    inner, held = split_validation(ds, fraction, 100 + fold)
+    return (inner.subset(range(len(inner)), "train"), held.subset(range(len(held)), "train"))
+
+
+def cross_validate(dataset: str, out_root: str | os.PathLike, *,
+                   model: MoVEIntConfig | None = None, config: TrainConfig | None = None,
+                   folds: tuple[int, ...] = (1, 2, 3), seeds: tuple[int, ...] = (0,),
+                   fraction: float = 0.25, data_dir: str | os.PathLike | None = None,
+                   progress: bool = False) -> list[FoldResult]:
+    """Train one setting per (fold, seed) under ``out_root`` (finished runs are re-used)."""
+    ds = load(dataset, "train", data_dir)
+    config = config or TrainConfig()
+    results = []
+    for fold in folds:
+        inner, held = held_out_fold(ds, fold, fraction)
+        for seed in seeds:
+            cfg = TrainConfig.from_dict({**config.to_dict(), "seed": seed})
+            run = train(inner, Path(out_root) / f"fold{fold}-seed{seed}", model=model,
+                        config=cfg, resume=True, progress=progress, tensorboard=False)
+            net, _ = load_model(run)
+            preds = []
+            for i in range(len(held)):
+                x = torch.as_tensor(held.samples(i)[0], dtype=torch.float32)
+                preds.append(net.predict(x)["robot"].numpy())
+            results.append(FoldResult(fold, seed, str(run), score(held, preds)))
+    return results
+
+
+def paired_ratios(study: list[FoldResult], reference: list[FoldResult]) -> dict[str, float]:
+    """Geometric mean over matching (fold, seed) pairs of study / reference, per action and
+    for the mean over actions (< 1: the studied setting is better on held-out trajectories)."""
+    ref = {(r.fold, r.seed): r for r in reference}
+    pairs = [(s, ref[(s.fold, s.seed)]) for s in study if (s.fold, s.seed) in ref]
+    if not pairs:
+        raise ValueError("no (fold, seed) pair in common between the two settings")
+    out = {}
+    for k, a in enumerate(s.action for s in pairs[0][0].scores):
+        out[a] = float(np.exp(np.mean([np.log(s.scores[k].mean / r.scores[k].mean)
+                                       for s, r in pairs])))
+    out["mean"] = float(np.exp(np.mean([np.log(s.mean / r.mean) for s, r in pairs])))
+    return out
+
+
+__all__ = ["FoldResult", "cross_validate", "held_out_fold", "paired_ratios"]
+

@@ -1,0 +1,31 @@
+"""The small public API: top-level names resolve lazily to the real functions."""
+
+import subprocess
+import sys
+
+import pytest
+
+import moveint
+
+
+def test_import_moveint_does_not_import_torch():
+    code = "import sys, moveint; assert 'torch' not in sys.modules, 'torch imported'"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_top_level_train_and_evaluate(tmp_path):
+    from moveint.evaluation.evaluate import evaluate
+    from moveint.training.trainer import TrainConfig, train
+
+    assert moveint.train is train and moveint.evaluate is evaluate
+    assert moveint.TrainConfig is TrainConfig
+    run = moveint.train("synthetic", tmp_path / "r", config=moveint.TrainConfig(epochs=1),
+                        progress=False, tensorboard=False)
+    result = moveint.evaluate(run, save=False)
+    assert result.dataset == "synthetic" and len(result.scores) == 4
+    assert {"train", "evaluate", "reproduce", "compare", "cross_validate"} <= set(dir(moveint))
+
+
+def test_unknown_top_level_name():
+    with pytest.raises(AttributeError, match="no attribute 'trian'"):
+        moveint.trian  # noqa: B018

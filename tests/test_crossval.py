@@ -1,0 +1,52 @@
+"""Nested cross-validation on training trajectories (moveint.evaluation.crossval)."""
+
+import json
+
+import numpy as np
+import pytest
+
+import moveint.datasets as mds
+from moveint.evaluation.crossval import FoldResult, cross_validate, held_out_fold, paired_ratios
+from moveint.evaluation.measure import ActionScore
+from moveint.training.trainer import TrainConfig
+
+
+def test_folds_hold_out_training_trajectories_per_action_and_never_the_test_split():
+    ds = mds.load("synthetic", "train")
+    for fold in (1, 2, 3):
+        inner, held = held_out_fold(ds, fold)
+        assert inner.split == held.split == "train"
+        inner_ids, held_ids = {t.index for t in inner}, {t.index for t in held}
+        assert not inner_ids & held_ids and inner_ids | held_ids == {t.index for t in ds}
+        assert set(held.actions) == set(ds.actions)  # every action is held out
+    # folds differ from each other and from the default validation split (seed 0)
+    assert len({tuple(t.index for t in held_out_fold(ds, f)[1]) for f in (1, 2, 3)}) == 3
+
+
+def test_cross_validate_trains_on_inner_trajectories_and_scores_the_held_out_fold(tmp_path):
+    res = cross_validate("synthetic", tmp_path, config=TrainConfig(epochs=2), folds=(1,), seeds=(0, 1))
+    assert [(r.fold, r.seed) for r in res] == [(1, 0), (1, 1)]
+    inner, held = held_out_fold(mds.load("synthetic", "train"), 1)
+    cfg = json.loads((tmp_path / "fold1-seed0" / "config.json").read_text())
+    fitted = set(cfg["splits"]["fit"]) | set(cfg["splits"]["val"])
+    # run indices are positions in the inner dataset: as many as it has, none held out
+    assert len(fitted) == len(inner)
+    assert [s.action for s in res[0].scores] == list(held.info.action_names)
+    assert all(np.isfinite(s.mean) and s.windows > 0 for s in res[0].scores)
+    again = cross_validate("synthetic", tmp_path, config=TrainConfig(epochs=2), folds=(1,), seeds=(0,))
+    assert again[0].mean == res[0].mean  # finished runs are re-used
+
+
+def _res(fold, seed, values):
+    scores = [ActionScore(a, v, 0.0, 1, 1) for a, v in zip("ab", values, strict=True)]
+    return FoldResult(fold, seed, "", scores)
+
+
+def test_paired_ratios_is_the_geometric_mean_of_matching_pairs():
+    ref = [_res(1, 0, [1.0, 2.0]), _res(2, 0, [1.0, 1.0])]
+    study = [_res(1, 0, [2.0, 2.0]), _res(2, 0, [0.5, 1.0]), _res(3, 0, [9.0, 9.0])]
+    r = paired_ratios(study, ref)
+    assert r["a"] == pytest.approx(1.0) and r["b"] == pytest.approx(1.0)
+    assert r["mean"] == pytest.approx(np.sqrt((2.0 / 1.5) * (0.75 / 1.0)))
+    with pytest.raises(ValueError, match="no \\(fold, seed\\) pair"):
+        paired_ratios([_res(5, 0, [1, 1])], ref)
