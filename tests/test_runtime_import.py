@@ -51,14 +51,15 @@ class OriginalLayout(nn.Module):
         return self.robot_decoder((mu * alpha[..., None]).sum(1))
 
 
-def write_original(path, I=90, O=20, dataset="NuiSIPepper", seed=0, **args_over):  # noqa: ANN001, E741
+def write_original(path, I=90, O=20, dataset="NuiSIPepper", seed=0, Z=5, N=3, hidden=(40, 20),  # noqa: ANN001, E741
+                   **args_over):
     torch.manual_seed(seed)
-    model = OriginalLayout(I, O)
+    model = OriginalLayout(I, O, Z, N, hidden)
     with torch.no_grad():  # push the decoder's output into both LeakyReLU regions
         model.robot_decoder[4].bias.add_(torch.tensor([0.3, -0.3]).repeat(O // 2))
     opt = torch.optim.AdamW(model.parameters(), lr=5e-4)
     args = argparse.Namespace(results="./logs/x", seed=1234, dataset=dataset, model="RMDVAE",
-                              latent_dim=5, num_components=3, std_reg=1e-6, hidden_sizes=[40, 20],
+                              latent_dim=Z, num_components=N, std_reg=1e-6, hidden_sizes=list(hidden),
                               ckpt=None, activation="LeakyReLU", grad_clip=None, epochs=400,
                               lr=5e-4, mce_samples=10, beta=0.001)
     for k, v in args_over.items():
@@ -86,6 +87,17 @@ def test_import_matches_the_original_forward(tmp_path):
     windows = np.stack([feats[k:k + 5].reshape(-1) for k in range(26)])
     np.testing.assert_allclose(np.stack(got), ref.predict(torch.as_tensor(
         windows, dtype=torch.float32)).numpy(), atol=1e-5)
+
+
+@pytest.mark.parametrize(("Z", "N", "hidden"), [(5, 8, (40, 20)), (7, 1, (60, 30))])
+def test_import_other_sizes(tmp_path, Z, N, hidden):  # noqa: N803
+    """The original code's argparse default is 8 components; users also change Z and sizes."""
+    ref = write_original(tmp_path / "c.pth", Z=Z, N=N, hidden=hidden)
+    model, cfg = load_model(import_checkpoint(tmp_path / "c.pth", None, tmp_path / "run"))
+    assert (cfg["model"]["latent_dim"], cfg["model"]["num_components"]) == (Z, N)
+    assert tuple(cfg["model"]["hidden"]) == hidden
+    x = torch.randn(25, 90) * 0.3
+    torch.testing.assert_close(model.predict(x)["robot"], ref.predict(x), atol=1e-5, rtol=1e-5)
 
 
 def test_import_cli_then_evaluate_and_play(tmp_path, data_dir, capsys):
