@@ -395,15 +395,20 @@ def test_skeleton_body_frame(tmp_path, origin):
         pol.step_skeleton({"right_shoulder": [0, 0, 0]})
 
 
-def test_fast_backends_need_no_torch(tmp_path):
-    run = random_run(tmp_path)
+def assert_steps_without_torch(run, backend: str, check: str) -> None:  # noqa: ANN001
+    """Six steps of ``backend`` in a fresh interpreter where importing torch fails; ``check`` is
+    an expression on the last result ``r``."""
     code = ("import sys; sys.modules['torch'] = None\n"
             "import numpy as np\nfrom moveint.runtime import ReactivePolicy\n"
-            f"p = ReactivePolicy.from_run({str(run)!r}, 'numpy')\n"
+            f"p = ReactivePolicy.from_run({str(run)!r}, {backend!r})\n"
             "r = [p.step(np.full(9, 0.1) + i * 1e-3) for i in range(6)][-1]\n"
-            "assert r.updated and r.command.shape == (4,), r\nprint('ok')\n")
+            f"assert r.updated and {check}, r\nprint('ok')\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0 and "ok" in res.stdout, res.stderr
+
+
+def test_fast_backends_need_no_torch(tmp_path):
+    assert_steps_without_torch(random_run(tmp_path), "numpy", "r.command.shape == (4,)")
 
 
 # -- CLI -----------------------------------------------------------------------------------------

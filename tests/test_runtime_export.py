@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import torch
-from test_runtime import batch, random_run, run_cli, trained_run
+from test_runtime import assert_steps_without_torch, batch, random_run, run_cli, trained_run
 
 from moveint.datasets import load
 from moveint.errors import CheckpointError
@@ -73,13 +71,7 @@ def test_onnx_backend_streams_like_the_batch_evaluation(exported, data_dir):
 
 
 def test_onnx_backend_runs_without_torch(exported):
-    code = ("import sys; sys.modules['torch'] = None\n"
-            "import numpy as np\nfrom moveint.runtime import ReactivePolicy\n"
-            f"p = ReactivePolicy.from_run({str(exported)!r}, 'onnx')\n"
-            "r = [p.step(np.full(9, 0.1) + i * 1e-3) for i in range(6)][-1]\n"
-            "assert r.updated and r.alpha.shape == (3,), r\nprint('ok')\n")
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0 and "ok" in res.stdout, res.stderr
+    assert_steps_without_torch(exported, "onnx", "r.alpha.shape == (3,)")
 
 
 def test_stale_or_missing_export_is_refused(exported, tmp_path):
