@@ -10,18 +10,18 @@ before anyone looks at test numbers. docs/reproduction.md lists what it measured
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from moveint.datasets import InteractionDataset, load, split_validation
 from moveint.evaluation.evaluate import score
 from moveint.evaluation.measure import ActionScore
 from moveint.models.moveint import MoVEIntConfig
-from moveint.training.moveint_method import load_model
+from moveint.training.methods import load_predictor, predict_dataset
 from moveint.training.trainer import TrainConfig, train
 
 
@@ -57,14 +57,10 @@ def cross_validate(dataset: str, out_root: str | os.PathLike, *,
     for fold in folds:
         inner, held = held_out_fold(ds, fold, fraction)
         for seed in seeds:
-            cfg = TrainConfig.from_dict({**config.to_dict(), "seed": seed})
             run = train(inner, Path(out_root) / f"fold{fold}-seed{seed}", model=model,
-                        config=cfg, resume=True, progress=progress, tensorboard=False)
-            net, _ = load_model(run)
-            preds = []
-            for i in range(len(held)):
-                x = torch.as_tensor(held.samples(i)[0], dtype=torch.float32)
-                preds.append(net.predict(x)["robot"].numpy())
+                        config=dataclasses.replace(config, seed=seed), resume=True,
+                        progress=progress, tensorboard=False)
+            preds = [p["robot"] for p in predict_dataset(load_predictor(run), held)]
             results.append(FoldResult(fold, seed, str(run), score(held, preds)))
     return results
 

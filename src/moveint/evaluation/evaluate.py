@@ -12,7 +12,7 @@ import numpy as np
 
 from moveint.datasets import InteractionDataset, load
 from moveint.errors import CheckpointError
-from moveint.evaluation.measure import ActionScore, pool_by_action, window_errors
+from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
 from moveint.evaluation.paper import paper_value
 from moveint.training import checkpoint as ck
 from moveint.training.methods import load_predictor, predict_dataset
@@ -38,10 +38,7 @@ class EvalResult:
 def score(ds: InteractionDataset, predictions: list[np.ndarray]) -> list[ActionScore]:
     """Table II measure per action from per-trajectory predicted target windows."""
     info = ds.info
-    errors = []
-    for i, pred in enumerate(predictions):
-        _, y = ds.samples(i)
-        errors.append(window_errors(pred, y, info.window, info.error_groups, info.error_coords))
+    errors = trajectory_errors(predictions, [ds.samples(i)[1] for i in range(len(ds))], info)
     return pool_by_action(errors, ds.actions, info.action_names, info.error_scale)
 
 

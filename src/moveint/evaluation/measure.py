@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -51,3 +52,17 @@ def mean_of_actions(scores: Iterable[ActionScore]) -> float:
     """Unweighted mean over actions of the per-action means (the model-selection criterion)."""
     values = [s.mean for s in scores]
     return float(np.mean(values)) if values else float("nan")
+
+
+def trajectory_errors(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
+                      info: Any) -> list[np.ndarray]:
+    """``window_errors`` of each trajectory; ``info`` is the dataset's ``DatasetInfo``."""
+    return [window_errors(p, y, info.window, info.error_groups, info.error_coords)
+            for p, y in zip(predictions, targets, strict=True)]
+
+
+def selection_error(predictions: Sequence[np.ndarray], targets: Sequence[np.ndarray],
+                    actions: Sequence[int], info: Any) -> float:
+    """Unscaled Table II measure, mean over actions: every method's model-selection score."""
+    errors = trajectory_errors(predictions, targets, info)
+    return mean_of_actions(pool_by_action(errors, actions, info.action_names))

@@ -41,7 +41,7 @@ import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
 from moveint.datasets.windowing import num_windows
 from moveint.errors import CheckpointError
-from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.evaluation.measure import selection_error
 from moveint.models.blocks import reparameterize
 from moveint.models.buetepage import (
     Buetepage,
@@ -57,6 +57,7 @@ from moveint.models.buetepage import (
 from moveint.models.config import JsonConfig
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
+from moveint.training.trainer import epoch_bar
 
 try:
     import fcntl
@@ -212,12 +213,8 @@ def _val_error(model: Buetepage, ds: InteractionDataset) -> float:
     """Table II measure (unscaled), unweighted mean over actions, on ``ds``."""
     pred = BuetepagePredictor(model, {})
     info = ds.info
-    errors = []
-    for t in ds:
-        _, y = t.samples(info.window)
-        errors.append(window_errors(pred.predict_trajectory(t, info)["robot"], y, info.window,
-                                    info.error_groups, info.error_coords))
-    return mean_of_actions(pool_by_action(errors, ds.actions, info.action_names))
+    preds = [pred.predict_trajectory(t, info)["robot"] for t in ds]
+    return selection_error(preds, [t.samples(info.window)[1] for t in ds], ds.actions, info)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -652,11 +649,7 @@ def _train_stage(model: Buetepage, name: str, index: int, sc: Scenario,
     last_stage = index == len(sc.stages) - 1
     gen = torch.Generator()
     rows: list[dict] = []
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=tc.epochs, initial=start, desc=f"{METHOD} {name}", unit="ep")
+    bar = epoch_bar(progress, tc.epochs, start, f"{METHOD} {name}")
     try:
         for epoch in range(start, tc.epochs):
             t0, c0 = time.perf_counter(), time.process_time()
@@ -706,18 +699,11 @@ def _train_stage(model: Buetepage, name: str, index: int, sc: Scenario,
 def load_model(run_dir: str | os.PathLike, weights: str = ck.BEST) -> tuple[Buetepage, dict]:
     """Rebuild the model of a Bütepage run directory from its config and final weights."""
     run = Path(run_dir)
-    cfg = ck.load_json(run / ck.CONFIG)
-    if cfg.get("method") != METHOD:
-        raise CheckpointError(f"{run}: method '{cfg.get('method')}' is not {METHOD}")
-    if weights == ck.BEST and not (run / ck.BEST).exists():
+    if weights == ck.BEST and not (run / ck.BEST).exists() and (run / ck.CONFIG).exists():
         raise CheckpointError(f"{run}: training has not finished (no {ck.BEST}); resume it with "
                               f"fit(..., resume=True)")
-    model = Buetepage(BuetepageConfig.from_dict(cfg["model"]))
-    try:
-        model.load_state_dict(ck.load_weights(run / weights))
-    except RuntimeError as exc:
-        raise CheckpointError(f"{run / weights}: weights do not fit the config ({exc})") from exc
-    model.eval()
+    model, cfg = ck.load_run(run, METHOD, lambda m: Buetepage(BuetepageConfig.from_dict(m)),
+                             weights)
     for p in model.parameters():
         p.requires_grad_(False)
     return model, cfg

@@ -15,8 +15,9 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 from safetensors.torch import load_file, save_file
@@ -74,6 +75,29 @@ def load_weights(path: Path) -> dict[str, torch.Tensor]:
         raise CheckpointError(f"{path}: weights not found; the run may not have finished an "
                               "epoch yet (resume it with `moveint train --resume RUN_DIR`)")
     return load_file(str(path))
+
+
+M = TypeVar("M", bound=torch.nn.Module)
+
+
+def load_run(run_dir: str | os.PathLike, method: str, build: Callable[[dict[str, Any]], M],
+             weights: str = BEST) -> tuple[M, dict[str, Any]]:
+    """The model of a ``method`` run directory in eval mode, and its config.
+
+    ``build`` makes the module from ``config.json["model"]``; a config without ``method`` is an
+    early MoVEInt run.
+    """
+    run = Path(run_dir)
+    cfg = load_json(run / CONFIG)
+    if cfg.get("method", "moveint") != method:
+        raise CheckpointError(f"{run}: method '{cfg.get('method')}' is not {method}")
+    model = build(cfg["model"])
+    try:
+        model.load_state_dict(load_weights(run / weights))
+    except RuntimeError as exc:
+        raise CheckpointError(f"{run / weights}: weights do not fit the config ({exc})") from exc
+    model.eval()
+    return model, cfg
 
 
 def save_state(path: Path, state: dict[str, Any]) -> None:

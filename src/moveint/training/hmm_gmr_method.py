@@ -26,7 +26,7 @@ import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError
-from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.evaluation.measure import selection_error
 from moveint.models import hmm_gmr as H
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
@@ -55,13 +55,9 @@ def _joint(ds: InteractionDataset) -> list[np.ndarray]:
 
 def validation_error(model: H.HMMGMR, val: InteractionDataset) -> float:
     """Unscaled Table II measure on ``val``, mean over actions of the per-action means."""
-    info = val.info
-    errs = []
-    for i in range(len(val)):
-        x, y = val.samples(i)
-        errs.append(window_errors(model.predict(x)["robot"], y, info.window, info.error_groups,
-                                  info.error_coords))
-    return mean_of_actions(pool_by_action(errs, val.actions, info.action_names))
+    xy = [val.samples(i) for i in range(len(val))]
+    preds = [model.predict(x)["robot"] for x, _ in xy]
+    return selection_error(preds, [y for _, y in xy], val.actions, val.info)
 
 
 def fit_hmm_gmr(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,

@@ -48,13 +48,13 @@ import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError
-from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.evaluation.measure import selection_error
 from moveint.models import mild as M
 from moveint.models.config import JsonConfig
 from moveint.models.gmr import HMM, transition_only_forward
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
-from moveint.training.trainer import epoch_seed
+from moveint.training.trainer import epoch_bar, epoch_order, to_tensors
 
 HMM_FILE = "hmm.npz"
 # HRI dataset -> the human-human dataset of its published HHI stage (§A5)
@@ -98,26 +98,14 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _tensors(ds: InteractionDataset) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    out = []
-    for i in range(len(ds)):
-        x, y = ds.samples(i)
-        out.append((torch.as_tensor(x, dtype=torch.float32),
-                    torch.as_tensor(y, dtype=torch.float32)))
-    return out
-
-
 def _hmm_arrays(hmms: list[HMM], epoch: int) -> dict[str, np.ndarray]:
     return {**M.stack_hmms(hmms), "epoch": np.array(epoch)}
 
 
 def _val_error(net: M.MILD, hmms: list[HMM], val: InteractionDataset,
                data: list[tuple[torch.Tensor, torch.Tensor]]) -> float:
-    info = val.info
-    errs = [window_errors(M.predict(net, hmms[t.action], x)["robot"], y.numpy(), info.window,
-                          info.error_groups, info.error_coords)
-            for t, (x, y) in zip(val, data, strict=True)]
-    return mean_of_actions(pool_by_action(errs, val.actions, info.action_names))
+    preds = [M.predict(net, hmms[t.action], x)["robot"] for t, (x, _) in zip(val, data, strict=True)]
+    return selection_error(preds, [y.numpy() for _, y in data], val.actions, val.info)
 
 
 class _Run:
@@ -181,14 +169,6 @@ def _split(ds: InteractionDataset, tr: MILDTrain) -> tuple[InteractionDataset, I
     return ds.subset(range(len(ds)), "fit"), ds.subset([], "val")
 
 
-def _bar(progress: bool, total: int, start: int, desc: str):  # noqa: ANN202
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, initial=start, desc=desc, unit="ep")
-
-
 # ---- HHI stage (§A2) -------------------------------------------------------------------------
 
 def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,
@@ -227,17 +207,16 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
         opt.load_state_dict(r.state["optimizer"])
         hmms = M.unstack_hmms({k: v.numpy() for k, v in r.state["hmm"].items()})
         start = r.state["epoch"] + 1
-    data, val_data = _tensors(fit), _tensors(val)
+    data, val_data = to_tensors(fit), to_tensors(val)
     actions = fit.actions
     z = cfg.latent_dim
     blocks = (slice(0, z), slice(z, 2 * z))
     gen = torch.Generator()
-    bar = _bar(progress, tr.epochs, start, f"mild hhi {ds.name}")
+    bar = epoch_bar(progress, tr.epochs, start, f"mild hhi {ds.name}")
     try:
         for epoch in range(start, tr.epochs):
             t0 = time.perf_counter()
-            order = np.random.default_rng(epoch_seed(tr.seed, epoch, 0)).permutation(len(fit))
-            gen.manual_seed(epoch_seed(tr.seed, epoch, 1))
+            order = epoch_order(tr.seed, epoch, len(fit), gen)
             priors: dict[int, list[tuple[torch.Tensor, torch.Tensor]]] = {}
             if epoch > 0 and hmms is not None:  # epoch 0 has no KL term
                 for a in np.unique(actions):
@@ -381,7 +360,7 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
         net.load_state_dict(r.state["model"])
         opt.load_state_dict(r.state["optimizer"])
         start = r.state["epoch"] + 1
-    data, val_data = _tensors(fit), _tensors(val)
+    data, val_data = to_tensors(fit), to_tensors(val)
     actions = fit.actions
     z = cfg.latent_dim
     with torch.no_grad():  # the human side is frozen: its posteriors are constants
@@ -395,12 +374,11 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
                                                  max(t_max, cfg.prior_steps))[:t_max]
     robot = net.robot
     gen = torch.Generator()
-    bar = _bar(progress, tr.epochs, start, f"mild hri v{cfg.variant} {ds.name}")
+    bar = epoch_bar(progress, tr.epochs, start, f"mild hri v{cfg.variant} {ds.name}")
     try:
         for epoch in range(start, tr.epochs):
             t0 = time.perf_counter()
-            order = np.random.default_rng(epoch_seed(tr.seed, epoch, 0)).permutation(len(fit))
-            gen.manual_seed(epoch_seed(tr.seed, epoch, 1))
+            order = epoch_order(tr.seed, epoch, len(fit), gen)
             sums = np.zeros(4)
             robot.train()
             for i in order:
@@ -467,15 +445,7 @@ class MILDPredictor:
 def load_mild(run_dir: str | os.PathLike) -> MILDPredictor:
     """The predictor of a MILD run directory (either stage)."""
     run = Path(run_dir)
-    cfg = ck.load_json(run / ck.CONFIG)
-    if cfg.get("method") != "mild":
-        raise CheckpointError(f"{run}: method '{cfg.get('method')}' is not mild")
-    model = M.MILD(M.MILDConfig.from_dict(cfg["model"]))
-    try:
-        model.load_state_dict(ck.load_weights(run / ck.BEST))
-    except RuntimeError as exc:
-        raise CheckpointError(f"{run / ck.BEST}: weights do not fit the config ({exc})") from exc
-    model.eval()
+    model, cfg = ck.load_run(run, "mild", lambda m: M.MILD(M.MILDConfig.from_dict(m)))
     return MILDPredictor(model, M.unstack_hmms(load_npz(run / HMM_FILE)), cfg)
 
 

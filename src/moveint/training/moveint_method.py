@@ -10,7 +10,6 @@ import numpy as np
 import torch
 
 from moveint.datasets import DatasetInfo, Trajectory
-from moveint.errors import CheckpointError
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
@@ -19,17 +18,8 @@ from moveint.training.trainer import TrainConfig, train
 
 def load_model(run_dir: str | os.PathLike, weights: str = ck.BEST) -> tuple[MoVEInt, dict]:
     """Rebuild the model of a MoVEInt run directory from its config and safetensors weights."""
-    run = Path(run_dir)
-    cfg = ck.load_json(run / ck.CONFIG)
-    if cfg.get("method", "moveint") != "moveint":
-        raise CheckpointError(f"{run}: method '{cfg.get('method')}' is not moveint")
-    model = MoVEInt(MoVEIntConfig.from_dict(cfg["model"]))
-    try:
-        model.load_state_dict(ck.load_weights(run / weights))
-    except RuntimeError as exc:
-        raise CheckpointError(f"{run / weights}: weights do not fit the config ({exc})") from exc
-    model.eval()
-    return model, cfg
+    return ck.load_run(run_dir, "moveint",
+                       lambda m: MoVEInt(MoVEIntConfig.from_dict(m)), weights)
 
 
 class MoVEIntPredictor:

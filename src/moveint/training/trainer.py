@@ -24,7 +24,7 @@ import torch
 import moveint
 from moveint.datasets import InteractionDataset, load, split_validation
 from moveint.errors import CheckpointError
-from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
@@ -90,6 +90,22 @@ def epoch_seed(seed: int, epoch: int, stream: int) -> int:
     return int(np.random.SeedSequence([seed, epoch, stream]).generate_state(1, np.uint64)[0] >> 1)
 
 
+def epoch_bar(progress: bool, total: int, start: int, desc: str):  # noqa: ANN201 - tqdm or None
+    """A per-epoch progress bar (tqdm imported only when shown), or None."""
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=start, desc=desc, unit="ep")
+
+
+def epoch_order(seed: int, epoch: int, n: int, generator: torch.Generator) -> np.ndarray:
+    """Epoch ``epoch``'s trajectory order (a permutation of ``n``); re-seeds ``generator`` for its
+    Monte-Carlo noise. Both depend only on ``(seed, epoch)``, so a resumed run matches."""
+    generator.manual_seed(epoch_seed(seed, epoch, 1))
+    return np.random.default_rng(epoch_seed(seed, epoch, 0)).permutation(n)
+
+
 def to_tensors(ds: InteractionDataset, device: str = "cpu"
                ) -> list[tuple[torch.Tensor, torch.Tensor]]:
     out = []
@@ -103,15 +119,10 @@ def to_tensors(ds: InteractionDataset, device: str = "cpu"
 def validation_error(model: MoVEInt, ds: InteractionDataset,
                      data: list[tuple[torch.Tensor, torch.Tensor]]) -> float:
     """Table II measure on ``ds`` (unscaled), mean over actions of the per-action means."""
-    info = ds.info
-    errors = []
     model.eval()
-    for x, y in data:
-        pred = model.predict(x)["robot"].cpu().numpy()
-        errors.append(window_errors(pred, y.cpu().numpy(), info.window, info.error_groups,
-                                    info.error_coords))
+    preds = [model.predict(x)["robot"].cpu().numpy() for x, _ in data]
     model.train()
-    return mean_of_actions(pool_by_action(errors, ds.actions, info.action_names))
+    return selection_error(preds, [y.cpu().numpy() for _, y in data], ds.actions, ds.info)
 
 
 class _Log:
@@ -222,18 +233,13 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             return run
     fit_data, val_data = to_tensors(fit, device), to_tensors(val, device)
     log = _Log(run, tensorboard)
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=n_epochs, initial=start, desc=f"train {ds.name}", unit="ep")
+    bar = epoch_bar(progress, n_epochs, start, f"train {ds.name}")
     gen = torch.Generator(device=device)
     net.train()
     try:
         for epoch in range(start, n_epochs):
             t_epoch = time.perf_counter()
-            order = np.random.default_rng(epoch_seed(config.seed, epoch, 0)).permutation(len(fit))
-            gen.manual_seed(epoch_seed(config.seed, epoch, 1))
+            order = epoch_order(config.seed, epoch, len(fit), gen)
             for group in opt.param_groups:
                 group["lr"] = learning_rate(config, epoch, n_epochs)
             sums = np.zeros(5)
