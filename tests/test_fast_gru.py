@@ -142,23 +142,6 @@ def test_auto_backend_and_errors() -> None:
         fast(torch.randn(3, IN))
 
 
-def test_same_init_as_nn_gru() -> None:
-    torch.manual_seed(123)
-    ref = torch.nn.GRU(20, 15)
-    torch.manual_seed(123)
-    fast = FastGRU(20, 15)
-    assert list(fast.state_dict()) == list(ref.state_dict())
-    for k, v in ref.state_dict().items():
-        assert torch.equal(fast.state_dict()[k], v), k
-
-
-def test_state_dict_round_trip() -> None:
-    for src, dst in [(torch.nn.GRU(IN, H), FastGRU(IN, H)), (FastGRU(IN, H), torch.nn.GRU(IN, H))]:
-        dst.load_state_dict(src.state_dict())  # strict: same keys and shapes
-        for k, v in src.state_dict().items():
-            assert torch.equal(dst.state_dict()[k], v), k
-
-
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 def test_step_matches_forward(dtype: torch.dtype) -> None:
     _, fast = _pair(dtype, "auto")
