@@ -50,3 +50,30 @@ def test_paired_ratios_is_the_geometric_mean_of_matching_pairs():
     assert r["mean"] == pytest.approx(np.sqrt((2.0 / 1.5) * (0.75 / 1.0)))
     with pytest.raises(ValueError, match="no \\(fold, seed\\) pair"):
         paired_ratios([_res(5, 0, [1, 1])], ref)
+
+
+def test_cli_cross_validate_trains_the_setting_and_the_reference_and_prints_paired_ratios(
+        tmp_path, capsys):
+    from moveint.cli import main
+
+    study, ref = tmp_path / "lr", tmp_path / "base"
+    argv = ["cross-validate", "--dataset", "synthetic", "--out", str(study), "--against", str(ref),
+            "--lr", "1e-3", "--epochs", "2", "--folds", "1", "2", "--seeds", "0", "--jobs", "1"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    saved = {r: json.loads((r / "fold1-seed0" / "config.json").read_text())["train"]
+             for r in (study, ref)}
+    assert saved[study]["lr"] == 1e-3 and saved[ref]["lr"] == TrainConfig().lr
+    assert "the test split is not read" in out and f"paired ratio vs {ref}" in out
+    ratio_line = out.strip().splitlines()[-1].split()
+    assert len(ratio_line) == 5 and all(float(v) > 0 for v in ratio_line)  # 4 actions + mean
+    rows = [ln.split() for ln in out.splitlines() if ln[:1].isdigit()]
+    assert [r[:2] for r in rows] == [["1", "0"], ["2", "0"]] * 2  # reference table, then study
+
+
+def test_parallel_cross_validation_gives_the_serial_results(tmp_path):
+    kw = dict(config=TrainConfig(epochs=2), folds=(1,), seeds=(0, 1))
+    serial = cross_validate("synthetic", tmp_path / "serial", **kw)
+    parallel = cross_validate("synthetic", tmp_path / "parallel", jobs=2, **kw)
+    assert [(r.fold, r.seed) for r in parallel] == [(1, 0), (1, 1)]
+    assert [r.mean for r in parallel] == [r.mean for r in serial]

@@ -137,6 +137,32 @@ def _compare(args: argparse.Namespace) -> None:
     print("saved " + ", ".join(str(p) for p in save(c, stem)))
 
 
+def _cross_validate(args: argparse.Namespace) -> None:
+    import dataclasses
+
+    import moveint.datasets as mds
+    from moveint.evaluation.crossval import cross_validate, format_results, paired_ratios
+    from moveint.training import TrainConfig
+
+    default = TrainConfig(epochs=args.epochs, device=args.device)
+    study = {k: v for k, v in (("lr", args.lr), ("weight_decay", args.weight_decay),
+                               ("lr_schedule", args.lr_schedule), ("ema_decay", args.ema_decay),
+                               ("val_fraction", args.val_fraction)) if v is not None}
+    kw = dict(folds=tuple(args.folds), seeds=tuple(args.seeds), data_dir=args.data_dir,
+              jobs=args.jobs)
+    results = cross_validate(args.dataset, args.out,
+                             config=dataclasses.replace(default, **study), **kw)
+    unit = mds.info(args.dataset).error_unit
+    if args.against:
+        # the reference: finished runs are re-used; missing ones are trained with the defaults
+        reference = cross_validate(args.dataset, args.against, config=default, **kw)
+        print(format_results(args.dataset, unit, reference) + "\n")
+        print(format_results(args.dataset, unit, results, paired_ratios(results, reference),
+                             args.against))
+    else:
+        print(format_results(args.dataset, unit, results))
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="moveint", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -205,6 +231,26 @@ def build_parser() -> argparse.ArgumentParser:
     cp.add_argument("--out", default="runs", help="root of the run directories")
     cp.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     cp.set_defaults(func=_compare)
+
+    cv = sub.add_parser("cross-validate", parents=[data_dir],
+                        help="judge a training setting on held-out training trajectories")
+    cv.add_argument("--dataset", required=True)
+    cv.add_argument("--out", required=True, help="root of this setting's fold runs")
+    cv.add_argument("--against", metavar="ROOT", default=None,
+                    help="root of the reference setting's fold runs (missing ones are trained "
+                         "with the defaults); prints the paired ratios")
+    cv.add_argument("--folds", type=int, nargs="+", default=[1, 2, 3])
+    cv.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
+    cv.add_argument("--epochs", type=int, default=400)
+    cv.add_argument("--lr", type=float, default=None)
+    cv.add_argument("--weight-decay", type=float, default=None)
+    cv.add_argument("--lr-schedule", choices=["constant", "cosine"], default=None)
+    cv.add_argument("--ema-decay", type=float, default=None)
+    cv.add_argument("--val-fraction", type=float, default=None,
+                    help="inner validation share (per action) for model selection")
+    cv.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
+    cv.add_argument("--device", default="cpu")
+    cv.set_defaults(func=_cross_validate)
 
     from moveint.runtime.commands import add_commands as runtime_commands
 

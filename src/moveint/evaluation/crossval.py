@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -45,23 +47,39 @@ def held_out_fold(ds: InteractionDataset, fold: int, fraction: float = 0.25
     return (inner.subset(range(len(inner)), "train"), held.subset(range(len(held)), "train"))
 
 
+def _fit_fold(dataset: str, root: str, fold: int, seed: int, fraction: float,
+              model: MoVEIntConfig | None, config: TrainConfig, data_dir: str | None,
+              progress: bool) -> Path:
+    """Train (or re-use) the run of one (fold, seed); top level so worker processes can run it."""
+    inner, _ = held_out_fold(load(dataset, "train", data_dir), fold, fraction)
+    return train(inner, Path(root) / f"fold{fold}-seed{seed}", model=model,
+                 config=dataclasses.replace(config, seed=seed), resume=True, progress=progress,
+                 tensorboard=False)
+
+
 def cross_validate(dataset: str, out_root: str | os.PathLike, *,
                    model: MoVEIntConfig | None = None, config: TrainConfig | None = None,
                    folds: tuple[int, ...] = (1, 2, 3), seeds: tuple[int, ...] = (0,),
                    fraction: float = 0.25, data_dir: str | os.PathLike | None = None,
-                   progress: bool = False) -> list[FoldResult]:
-    """Train one setting per (fold, seed) under ``out_root`` (finished runs are re-used)."""
+                   progress: bool = False, jobs: int = 1) -> list[FoldResult]:
+    """Train one setting per (fold, seed) under ``out_root`` (finished runs are re-used), ``jobs``
+    runs at a time, and score each on its held-out fold."""
     ds = load(dataset, "train", data_dir)
     config = config or TrainConfig()
+    dd = None if data_dir is None else str(data_dir)
+    keys = [(fold, seed) for fold in folds for seed in seeds]
+    args = [(dataset, str(out_root), f, s, fraction, model, config, dd) for f, s in keys]
+    if jobs > 1 and len(keys) > 1:
+        # spawn: a fresh interpreter per worker (torch and fork do not mix)
+        with ProcessPoolExecutor(min(jobs, len(keys)), mp_context=get_context("spawn")) as pool:
+            runs = list(pool.map(_fit_fold, *zip(*args, strict=True), [False] * len(keys)))
+    else:
+        runs = [_fit_fold(*a, progress) for a in args]
     results = []
-    for fold in folds:
-        inner, held = held_out_fold(ds, fold, fraction)
-        for seed in seeds:
-            run = train(inner, Path(out_root) / f"fold{fold}-seed{seed}", model=model,
-                        config=dataclasses.replace(config, seed=seed), resume=True,
-                        progress=progress, tensorboard=False)
-            preds = [p["robot"] for p in predict_dataset(load_predictor(run), held)]
-            results.append(FoldResult(fold, seed, str(run), score(held, preds)))
+    for (fold, seed), run in zip(keys, runs, strict=True):
+        _, held = held_out_fold(ds, fold, fraction)
+        preds = [p["robot"] for p in predict_dataset(load_predictor(run), held)]
+        results.append(FoldResult(fold, seed, str(run), score(held, preds)))
     return results
 
 
@@ -80,5 +98,26 @@ def paired_ratios(study: list[FoldResult], reference: list[FoldResult]) -> dict[
     return out
 
 
-__all__ = ["FoldResult", "cross_validate", "held_out_fold", "paired_ratios"]
+def format_results(dataset: str, unit: str, results: list[FoldResult],
+                   ratios: dict[str, float] | None = None, against: str = "") -> str:
+    """Per-(fold, seed) held-out means per action; with ``ratios``, the paired ratio line."""
+    names = [s.action for s in results[0].scores] + ["mean"]
+    width = [max(10, len(a) + 2) for a in names]
+
+    def row(head: str, values: list[float], digits: int) -> str:
+        return head + "".join(f"{v:>{n}.{digits}f}" for v, n in zip(values, width, strict=True))
+
+    lines = [f"cross-validation on {dataset}'s training trajectories (the test split is not read); "
+             f"Table II measure on each held-out fold ({unit})",
+             f"{'fold':<6}{'seed':<6}" + "".join(f"{a:>{n}}" for a, n in zip(names, width, strict=True))]
+    lines += [row(f"{r.fold:<6}{r.seed:<6}", [s.mean for s in r.scores] + [r.mean], 4)
+              for r in results]
+    if ratios is not None:
+        lines.append(f"paired ratio vs {against} (geometric mean over matching (fold, seed) "
+                     "pairs; < 1: better on held-out trajectories)")
+        lines.append(row(" " * 12, [ratios[a] for a in names], 3))
+    return "\n".join(lines)
+
+
+__all__ = ["FoldResult", "cross_validate", "format_results", "held_out_fold", "paired_ratios"]
 
