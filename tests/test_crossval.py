@@ -65,10 +65,15 @@ def test_cli_cross_validate_trains_the_setting_and_the_reference_and_prints_pair
              for r in (study, ref)}
     assert saved[study]["lr"] == 1e-3 and saved[ref]["lr"] == TrainConfig().lr
     assert "the test split is not read" in out and f"paired ratio vs {ref}" in out
-    ratio_line = out.strip().splitlines()[-1].split()
+    ratio_line = out.strip().splitlines()[-2].split()
     assert len(ratio_line) == 5 and all(float(v) > 0 for v in ratio_line)  # 4 actions + mean
+    record = json.loads((study / "crossval.json").read_text())
+    assert record["setting"] == {"lr": 1e-3} and record["against"] == str(ref)
+    assert record["paired_ratios"]["mean"] == pytest.approx(float(ratio_line[-1]), abs=5e-4)
     rows = [ln.split() for ln in out.splitlines() if ln[:1].isdigit()]
     assert [r[:2] for r in rows] == [["1", "0"], ["2", "0"]] * 2  # reference table, then study
+    printed_study_means = [float(r[-1]) for r in rows[2:]]
+    assert [r["mean"] for r in record["results"]] == pytest.approx(printed_study_means, abs=5e-5)
 
 
 def test_parallel_cross_validation_gives_the_serial_results(tmp_path):

@@ -141,8 +141,9 @@ def _cross_validate(args: argparse.Namespace) -> None:
     import dataclasses
 
     import moveint.datasets as mds
-    from moveint.evaluation.crossval import cross_validate, format_results, paired_ratios
+    from moveint.evaluation.crossval import cross_validate, format_results, paired_ratios, results_to_dict
     from moveint.training import TrainConfig
+    from moveint.training import checkpoint as ck
 
     default = TrainConfig(epochs=args.epochs, device=args.device)
     study = {k: v for k, v in (("lr", args.lr), ("weight_decay", args.weight_decay),
@@ -153,14 +154,20 @@ def _cross_validate(args: argparse.Namespace) -> None:
     results = cross_validate(args.dataset, args.out,
                              config=dataclasses.replace(default, **study), **kw)
     unit = mds.info(args.dataset).error_unit
+    record = {"dataset": args.dataset, "unit": unit, "setting": study,
+              "results": results_to_dict(results)}
     if args.against:
         # the reference: finished runs are re-used; missing ones are trained with the defaults
         reference = cross_validate(args.dataset, args.against, config=default, **kw)
+        ratios = paired_ratios(results, reference)
+        record |= {"against": args.against, "reference": results_to_dict(reference),
+                   "paired_ratios": ratios}
         print(format_results(args.dataset, unit, reference) + "\n")
-        print(format_results(args.dataset, unit, results, paired_ratios(results, reference),
-                             args.against))
+        print(format_results(args.dataset, unit, results, ratios, args.against))
     else:
         print(format_results(args.dataset, unit, results))
+    ck.save_json(Path(args.out) / "crossval.json", record)
+    print(f"saved {Path(args.out) / 'crossval.json'}")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -98,6 +98,12 @@ def paired_ratios(study: list[FoldResult], reference: list[FoldResult]) -> dict[
     return out
 
 
+def results_to_dict(results: list[FoldResult]) -> list[dict]:
+    """JSON-ready per-(fold, seed) scores."""
+    return [{"fold": r.fold, "seed": r.seed, "run": r.run, "mean": r.mean,
+             "actions": [dataclasses.asdict(s) for s in r.scores]} for r in results]
+
+
 def format_results(dataset: str, unit: str, results: list[FoldResult],
                    ratios: dict[str, float] | None = None, against: str = "") -> str:
     """Per-(fold, seed) held-out means per action; with ``ratios``, the paired ratio line."""
@@ -119,5 +125,6 @@ def format_results(dataset: str, unit: str, results: list[FoldResult],
     return "\n".join(lines)
 
 
-__all__ = ["FoldResult", "cross_validate", "format_results", "held_out_fold", "paired_ratios"]
+__all__ = ["FoldResult", "cross_validate", "format_results", "held_out_fold", "paired_ratios",
+           "results_to_dict"]
 
