@@ -12,9 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +22,7 @@ from moveint.evaluation.evaluate import score
 from moveint.evaluation.measure import ActionScore
 from moveint.models.moveint import MoVEIntConfig
 from moveint.training.methods import load_predictor, predict_dataset
+from moveint.training.parallel import run_calls
 from moveint.training.trainer import TrainConfig, train
 
 
@@ -47,13 +46,10 @@ def held_out_fold(ds: InteractionDataset, fold: int, fraction: float = 0.25
     return (inner.subset(range(len(inner)), "train"), held.subset(range(len(held)), "train"))
 
 
-def _fit_fold(dataset: str, root: str, fold: int, seed: int, fraction: float,
-              model: MoVEIntConfig | None, config: TrainConfig, data_dir: str | None,
-              progress: bool) -> Path:
-    """Train (or re-use) the run of one (fold, seed); top level so worker processes can run it."""
-    inner, _ = held_out_fold(load(dataset, "train", data_dir), fold, fraction)
-    return train(inner, Path(root) / f"fold{fold}-seed{seed}", model=model,
-                 config=dataclasses.replace(config, seed=seed), resume=True, progress=progress,
+def _fit_fold(inner: InteractionDataset, run: Path, model: MoVEIntConfig | None,
+              config: TrainConfig, progress: bool) -> Path:
+    """Train (or re-use) one (fold, seed) run; module level so worker processes can run it."""
+    return train(inner, run, model=model, config=config, resume=True, progress=progress,
                  tensorboard=False)
 
 
@@ -66,18 +62,14 @@ def cross_validate(dataset: str, out_root: str | os.PathLike, *,
     runs at a time, and score each on its held-out fold."""
     ds = load(dataset, "train", data_dir)
     config = config or TrainConfig()
-    dd = None if data_dir is None else str(data_dir)
+    splits = {fold: held_out_fold(ds, fold, fraction) for fold in folds}
     keys = [(fold, seed) for fold in folds for seed in seeds]
-    args = [(dataset, str(out_root), f, s, fraction, model, config, dd) for f, s in keys]
-    if jobs > 1 and len(keys) > 1:
-        # spawn: a fresh interpreter per worker (torch and fork do not mix)
-        with ProcessPoolExecutor(min(jobs, len(keys)), mp_context=get_context("spawn")) as pool:
-            runs = list(pool.map(_fit_fold, *zip(*args, strict=True), [False] * len(keys)))
-    else:
-        runs = [_fit_fold(*a, progress) for a in args]
+    calls = [(splits[f][0], Path(out_root) / f"fold{f}-seed{s}", model,
+              dataclasses.replace(config, seed=s)) for f, s in keys]
+    runs = run_calls(_fit_fold, calls, jobs, progress=progress)
     results = []
     for (fold, seed), run in zip(keys, runs, strict=True):
-        _, held = held_out_fold(ds, fold, fraction)
+        held = splits[fold][1]
         preds = [p["robot"] for p in predict_dataset(load_predictor(run), held)]
         results.append(FoldResult(fold, seed, str(run), score(held, preds)))
     return results

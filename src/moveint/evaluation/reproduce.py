@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +15,7 @@ from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
 from moveint.training.methods import get_method
+from moveint.training.parallel import run_calls
 
 
 @dataclass
@@ -40,9 +39,9 @@ def _is_finished(run: Path) -> bool:
 
 
 def _fit_one(method: str, dataset: str, run: str, seed: int, epochs: int,
-             data_dir: str | None, kw: dict[str, Any]) -> str:
+             data_dir: str | None, kw: dict[str, Any], progress: bool) -> str:
     get_method(method).fit(dataset, Path(run), seed=seed, epochs=epochs, data_dir=data_dir,
-                           resume=True, progress=False, **kw)
+                           resume=True, progress=progress, **kw)
     return run
 
 
@@ -69,18 +68,13 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
                 continue
         todo.append((str(run), seed))
     dd = None if data_dir is None else str(data_dir)
-    if jobs <= 1 or len(todo) <= 1:
+    if jobs > 1 and len(todo) > 1:
+        log(f"  {method}: training {len(todo)} seed(s) in {jobs} processes ...")
+    else:
         for run, seed in todo:
             log(f"  {method} seed {seed}: training -> {run}")
-            get_method(method).fit(dataset, Path(run), seed=seed, epochs=epochs, data_dir=dd,
-                                   resume=True, progress=True, **kw)
-    elif todo:
-        log(f"  {method}: training {len(todo)} seed(s) in {jobs} processes ...")
-        with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as pool:
-            futures = [pool.submit(_fit_one, method, dataset, run, seed, epochs, dd, kw)
-                       for run, seed in todo]
-            for fut in as_completed(futures):
-                log(f"  finished {fut.result()}")
+    run_calls(_fit_one, [(method, dataset, run, seed, epochs, dd, kw) for run, seed in todo],
+              jobs, done=lambda run: log(f"  finished {run}"))
     return runs
 
 

@@ -1,0 +1,36 @@
+"""Run independent training calls in worker processes (reproduce's seeds, crossval's folds)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from typing import Any, TypeVar
+
+R = TypeVar("R")
+
+
+def run_calls(fn: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs: int = 1,
+              done: Callable[[R], None] | None = None, progress: bool = True) -> list[R]:
+    """``[fn(*c, progress=...) for c in calls]``, ``jobs`` at a time; results in call order.
+
+    ``fn`` must be a module-level function (workers import it). With one job (or one call) it
+    runs here with ``progress`` as given; in worker processes with ``progress=False`` so bars do not
+    interleave. ``done`` is called with each result as it finishes.
+    """
+    if jobs <= 1 or len(calls) <= 1:
+        out = []
+        for c in calls:
+            out.append(fn(*c, progress=progress))
+            if done is not None:
+                done(out[-1])
+        return out
+    results: list[Any] = [None] * len(calls)
+    # spawn: a fresh interpreter per worker (torch and fork do not mix)
+    with ProcessPoolExecutor(min(jobs, len(calls)), mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(fn, *c, progress=False): i for i, c in enumerate(calls)}
+        for fut in as_completed(futures):
+            results[futures[fut]] = fut.result()
+            if done is not None:
+                done(results[futures[fut]])
+    return results
