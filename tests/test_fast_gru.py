@@ -2,27 +2,17 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 import torch
+from rnn_harness import BACKENDS, TOL, assert_close, check_fallback_without_numba, pair
 
-from moveint.models.fast_gru import HAVE_NUMBA, FastGRU, GRUSequenceFunction, gru_sequence
+from moveint.models.fast_gru import FastGRU, GRUSequenceFunction, gru_sequence
 
 IN, H = 5, 4
-BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
-    not HAVE_NUMBA, reason="numba not installed"))]
-TOL = {torch.float64: 1e-10, torch.float32: 1e-5}
 
 
-def _pair(dtype: torch.dtype, backend: str, seed: int = 0) -> tuple[torch.nn.GRU, FastGRU]:
-    torch.manual_seed(seed)
-    ref = torch.nn.GRU(IN, H).to(dtype)
-    fast = FastGRU(IN, H, backend=backend).to(dtype)
-    fast.load_state_dict(ref.state_dict())
-    return ref, fast
+def _pair(dtype: torch.dtype, backend: str, seed: int = 0) -> tuple[torch.nn.Module, FastGRU]:
+    return pair(torch.nn.GRU, FastGRU, IN, H, dtype, backend, seed)  # type: ignore[return-value]
 
 
 def _run(model: torch.nn.Module, x: torch.Tensor, h0: torch.Tensor | None,
@@ -41,14 +31,6 @@ def _run(model: torch.nn.Module, x: torch.Tensor, h0: torch.Tensor | None,
     return res + ([] if h0 is None else [h0.grad])
 
 
-def _assert_close(got: list[torch.Tensor], want: list[torch.Tensor], tol: float) -> None:
-    assert len(got) == len(want)
-    for a, b in zip(got, want, strict=True):
-        assert a.shape == b.shape and a.dtype == b.dtype
-        # relative to the tensor's scale (param grads sum over T steps)
-        torch.testing.assert_close(a, b, rtol=tol, atol=tol * max(1.0, b.abs().max().item()))
-
-
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 @pytest.mark.parametrize("T", [1, 2, 7, 100, 273])
@@ -58,7 +40,7 @@ def test_matches_nn_gru(backend: str, dtype: torch.dtype, T: int, with_h0: bool)
     x = torch.randn(T, IN, dtype=dtype) * 2
     h0 = torch.randn(H, dtype=dtype) if with_h0 else None
     w_out, w_h = torch.randn(T, H, dtype=dtype), torch.randn(H, dtype=dtype)
-    _assert_close(_run(fast, x, h0, w_out, w_h), _run(ref, x, h0, w_out, w_h), TOL[dtype])
+    assert_close(_run(fast, x, h0, w_out, w_h), _run(ref, x, h0, w_out, w_h), TOL[dtype])
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -68,7 +50,7 @@ def test_saturated_gates(backend: str) -> None:
     x = torch.randn(9, IN, dtype=torch.float64) * 1e3
     h0 = torch.randn(H, dtype=torch.float64)
     w_out, w_h = torch.randn(9, H, dtype=torch.float64), torch.randn(H, dtype=torch.float64)
-    _assert_close(_run(fast, x, h0, w_out, w_h), _run(ref, x, h0, w_out, w_h), 1e-10)
+    assert_close(_run(fast, x, h0, w_out, w_h), _run(ref, x, h0, w_out, w_h), 1e-10)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -82,7 +64,7 @@ def test_only_one_output_used(backend: str, use: str) -> None:
         out, h_T = m(xg)
         (out.square().sum() if use == "out" else h_T.square().sum()).backward()
         grads.append([xg.grad] + [p.grad for p in m.parameters()])
-    _assert_close(grads[1], grads[0], 1e-10)
+    assert_close(grads[1], grads[0], 1e-10)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -117,14 +99,14 @@ def test_non_contiguous_inputs(backend: str) -> None:
     x = torch.randn(IN, 8, dtype=torch.float64).t()  # (8, IN) non-contiguous
     w_out, w_h = torch.randn(8, H, dtype=torch.float64), torch.randn(H, dtype=torch.float64)
     h0 = torch.randn(2 * H, dtype=torch.float64)[::2]
-    _assert_close(_run(fast, x, h0, w_out, w_h), _run(ref, x, h0, w_out, w_h), 1e-10)
+    assert_close(_run(fast, x, h0, w_out, w_h), _run(ref, x, h0, w_out, w_h), 1e-10)
 
 
 def test_torch_backend_equals_nn_gru() -> None:
     ref, fast = _pair(torch.float32, "torch")
     x = torch.randn(11, IN)
     w_out, w_h = torch.randn(11, H), torch.randn(H)
-    _assert_close(_run(fast, x, None, w_out, w_h), _run(ref, x, None, w_out, w_h), 1e-7)
+    assert_close(_run(fast, x, None, w_out, w_h), _run(ref, x, None, w_out, w_h), 1e-7)
 
 
 def test_auto_backend_and_errors() -> None:
@@ -167,17 +149,4 @@ def test_functional_api_default_h0() -> None:
 
 def test_fallback_without_numba() -> None:
     """With numba not importable, the module imports, picks numpy, and still matches nn.GRU."""
-    code = (
-        "import sys; sys.modules['numba'] = None\n"
-        "import torch\n"
-        "from moveint.models import fast_gru as f\n"
-        "assert not f.HAVE_NUMBA and f.resolve_backend('auto', torch.zeros(1, 1)) == 'numpy'\n"
-        "torch.manual_seed(0); ref = torch.nn.GRU(3, 2).double(); m = f.FastGRU(3, 2).double()\n"
-        "m.load_state_dict(ref.state_dict()); x = torch.randn(5, 3, dtype=torch.float64)\n"
-        "a, _ = m(x); b, _ = ref(x); assert torch.allclose(a, b, atol=1e-12, rtol=0)\n"
-        "print('ok')\n"
-    )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+    check_fallback_without_numba("fast_gru", "FastGRU", "GRU")

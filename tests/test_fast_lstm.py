@@ -2,27 +2,17 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-
 import pytest
 import torch
+from rnn_harness import BACKENDS, TOL, assert_close, check_fallback_without_numba, pair
 
-from moveint.models.fast_lstm import HAVE_NUMBA, FastLSTM, LSTMSequenceFunction, lstm_sequence
+from moveint.models.fast_lstm import FastLSTM, LSTMSequenceFunction, lstm_sequence
 
 IN, H = 6, 5
-BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(
-    not HAVE_NUMBA, reason="numba not installed"))]
-TOL = {torch.float64: 1e-10, torch.float32: 1e-5}
 
 
-def _pair(dtype: torch.dtype, backend: str, seed: int = 0) -> tuple[torch.nn.LSTM, FastLSTM]:
-    torch.manual_seed(seed)
-    ref = torch.nn.LSTM(IN, H).to(dtype)
-    fast = FastLSTM(IN, H, backend=backend).to(dtype)
-    fast.load_state_dict(ref.state_dict())
-    return ref, fast
+def _pair(dtype: torch.dtype, backend: str, seed: int = 0) -> tuple[torch.nn.Module, FastLSTM]:
+    return pair(torch.nn.LSTM, FastLSTM, IN, H, dtype, backend, seed)  # type: ignore[return-value]
 
 
 def _run(model: torch.nn.Module, x: torch.Tensor, state: tuple[torch.Tensor, torch.Tensor] | None,
@@ -43,13 +33,6 @@ def _run(model: torch.nn.Module, x: torch.Tensor, state: tuple[torch.Tensor, tor
     return res + ([] if state is None else [state[0].grad, state[1].grad])
 
 
-def _assert_close(got: list[torch.Tensor], want: list[torch.Tensor], tol: float) -> None:
-    assert len(got) == len(want)
-    for a, b in zip(got, want, strict=True):
-        assert a.shape == b.shape and a.dtype == b.dtype
-        torch.testing.assert_close(a, b, rtol=tol, atol=tol * max(1.0, b.abs().max().item()))
-
-
 def _weights(T: int, dtype: torch.dtype) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     return torch.randn(T, H, dtype=dtype), torch.randn(H, dtype=dtype), torch.randn(H, dtype=dtype)
 
@@ -63,7 +46,7 @@ def test_matches_nn_lstm(backend: str, dtype: torch.dtype, T: int, with_state: b
     x = torch.randn(T, IN, dtype=dtype) * 2
     state = (torch.randn(H, dtype=dtype), torch.randn(H, dtype=dtype)) if with_state else None
     w = _weights(T, dtype)
-    _assert_close(_run(fast, x, state, w), _run(ref, x, state, w), TOL[dtype])
+    assert_close(_run(fast, x, state, w), _run(ref, x, state, w), TOL[dtype])
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -73,7 +56,7 @@ def test_saturated_gates(backend: str) -> None:
     x = torch.randn(9, IN, dtype=torch.float64) * 1e3
     state = (torch.randn(H, dtype=torch.float64), torch.randn(H, dtype=torch.float64))
     w = _weights(9, torch.float64)
-    _assert_close(_run(fast, x, state, w), _run(ref, x, state, w), 1e-10)
+    assert_close(_run(fast, x, state, w), _run(ref, x, state, w), 1e-10)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -102,7 +85,7 @@ def test_only_one_output_used(backend: str, use: str) -> None:
         out, (h, c) = m(xg)
         {"out": out, "h_T": h, "c_T": c}[use].square().sum().backward()
         grads.append([xg.grad] + [p.grad for p in m.parameters()])
-    _assert_close(grads[1], grads[0], 1e-10)
+    assert_close(grads[1], grads[0], 1e-10)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -138,14 +121,14 @@ def test_non_contiguous_inputs(backend: str) -> None:
     x = torch.randn(IN, 8, dtype=torch.float64).t()  # (8, IN), non-contiguous
     state = (torch.randn(2 * H, dtype=torch.float64)[::2], torch.randn(2 * H, dtype=torch.float64)[1::2])
     w = _weights(8, torch.float64)
-    _assert_close(_run(fast, x, state, w), _run(ref, x, state, w), 1e-10)
+    assert_close(_run(fast, x, state, w), _run(ref, x, state, w), 1e-10)
 
 
 def test_torch_backend_equals_nn_lstm() -> None:
     ref, fast = _pair(torch.float32, "torch")
     x = torch.randn(11, IN)
     w = _weights(11, torch.float32)
-    _assert_close(_run(fast, x, None, w), _run(ref, x, None, w), 1e-7)
+    assert_close(_run(fast, x, None, w), _run(ref, x, None, w), 1e-7)
 
 
 def test_auto_backend_and_errors() -> None:
@@ -194,17 +177,4 @@ def test_functional_api_default_state() -> None:
 
 def test_fallback_without_numba() -> None:
     """With numba not importable, the module imports, picks numpy, and still matches nn.LSTM."""
-    code = (
-        "import sys; sys.modules['numba'] = None\n"
-        "import torch\n"
-        "from moveint.models import fast_lstm as f\n"
-        "assert not f.HAVE_NUMBA and f.resolve_backend('auto', torch.zeros(1, 1)) == 'numpy'\n"
-        "torch.manual_seed(0); ref = torch.nn.LSTM(3, 2).double(); m = f.FastLSTM(3, 2).double()\n"
-        "m.load_state_dict(ref.state_dict()); x = torch.randn(5, 3, dtype=torch.float64)\n"
-        "a, _ = m(x); b, _ = ref(x); assert torch.allclose(a, b, atol=1e-12, rtol=0)\n"
-        "print('ok')\n"
-    )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-    res = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
+    check_fallback_without_numba("fast_lstm", "FastLSTM", "LSTM")
