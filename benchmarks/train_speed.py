@@ -4,8 +4,8 @@ Measured side by side in one run on this machine:
   * ``torch``  - the original design: ``nn.GRU`` ops, autograd unrolls the recurrence;
   * ``fast``   - moveint's default: the GRU recurrence in compiled numba loops (FastGRU).
 Both use one whole trajectory per optimizer step (the paper's schedule), AdamW, 1 CPU thread,
-and one training phase (``refit=False``: the default refit on all training trajectories runs a
-second phase of at most the same length).
+and one training phase, as the default does (``refit=False``; the optional ``--refit`` adds a
+second phase on all training trajectories of at most the same length).
 
     python benchmarks/train_speed.py [--data-dir DIR] [--epochs 400] [--probe-epochs 3]
         [--target 0.05]
