@@ -226,3 +226,18 @@ def test_real_data_fit_beats_the_mean_and_round_trips(tmp_path, data_dir):
     assert all(np.array_equal(a[k], b[k]) for k in a)
     # a finished run is returned as is
     assert hgm.fit_hmm_gmr("nuisi-pepper", run, data_dir=data_dir, progress=False) == run
+
+
+def test_em_stops_at_the_last_finite_model_when_zero_transitions_strand_a_window():
+    """A = I, pi = e_0: a sequence that moves to state 1's region has no admissible path, the
+    scaled forward variable vanishes and the E-step posteriors are NaN; EM keeps the input."""
+    x = np.concatenate([np.zeros((10, 2)), np.full((10, 2), 60.0)])
+    hmm = gmr.HMM(np.array([1.0, 0.0]), np.eye(2), np.array([[0.0, 0.0], [60.0, 60.0]]),
+                  np.stack([np.eye(2), np.eye(2)]))
+    log_b = gmr.gaussian_logpdf(x, hmm.mu, hmm.sigma)
+    gam = gmr.forward_backward_many(log_b, [20], hmm.pi, hmm.A)[0]
+    assert not np.isfinite(gam).all()  # the situation this guards against
+    out, history = H.em(x, [20], hmm, shrinkage=1.0)
+    assert history == []
+    for field in ("pi", "A", "mu", "sigma"):
+        np.testing.assert_array_equal(getattr(out, field), getattr(hmm, field))

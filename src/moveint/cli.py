@@ -101,9 +101,10 @@ def _train(args: argparse.Namespace) -> None:
 
 
 def _saved_dataset(run: str) -> str:
+    from moveint.datasets import dataset_source
     from moveint.training import checkpoint as ck
 
-    return ck.load_json(Path(run) / ck.CONFIG)["dataset"]
+    return dataset_source(ck.load_json(Path(run) / ck.CONFIG))
 
 
 def _evaluate(args: argparse.Namespace) -> None:

@@ -25,3 +25,7 @@ class DownloadError(MoveintError, OSError):
 
 class CheckpointError(MoveintError, ValueError):
     """A checkpoint or run directory is missing, malformed, or belongs to another dataset."""
+
+
+class ConfigError(MoveintError, ValueError):
+    """A setting does not fit the dataset or the method (e.g. a wiring only the paper's data has)."""

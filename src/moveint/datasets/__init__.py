@@ -1,7 +1,20 @@
-"""Data layer: upstream formats (safely unpickled), registry, windowing, retargeting, download."""
+"""Data layer: upstream formats (safely unpickled), own demonstrations, registry, windowing,
+retargeting, download."""
 
 from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory, split_validation
-from moveint.datasets.registry import info, is_present, load, names, search_dirs
+from moveint.datasets.demos import read_demos, save_demos
+from moveint.datasets.registry import (
+    data_record,
+    dataset_source,
+    info,
+    info_for_run,
+    is_present,
+    load,
+    load_for_run,
+    names,
+    search_dirs,
+)
 
-__all__ = ["DatasetInfo", "InteractionDataset", "Trajectory", "info", "is_present", "load",
-           "names", "search_dirs", "split_validation"]
+__all__ = ["DatasetInfo", "InteractionDataset", "Trajectory", "data_record", "dataset_source",
+           "info", "info_for_run", "is_present", "load", "load_for_run", "names", "read_demos",
+           "save_demos", "search_dirs", "split_validation"]

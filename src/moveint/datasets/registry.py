@@ -12,11 +12,11 @@ from pathlib import Path
 import numpy as np
 import platformdirs
 
-from moveint.datasets import formats
+from moveint.datasets import demos, formats
 from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory
 from moveint.datasets.retarget import PEPPER_JOINTS
 from moveint.datasets.safe_npz import load_npz
-from moveint.errors import DataError, DataNotFoundError
+from moveint.errors import CheckpointError, DataError, DataNotFoundError
 
 UPSTREAM = "https://raw.githubusercontent.com/souljaboy764/phd_utils/b6a72a3/data_preproc"
 SPLITS = ("train", "test")
@@ -145,8 +145,62 @@ def get_spec(name: str) -> DatasetSpec:
 
 
 def info(name: str) -> DatasetInfo:
-    """The ``DatasetInfo`` of a registered dataset."""
+    """The ``DatasetInfo`` of a registered dataset, or of an own-demonstrations ``.npz`` path."""
+    if demos.is_demos_path(name):
+        return demos.read_demos(name, "train")[0]
     return get_spec(name).info
+
+
+def data_record(info_: DatasetInfo) -> dict:
+    """What a run stores about its data (``config.json`` ``data``): the file and its hash, and
+    for own demonstrations the whole ``DatasetInfo``, so that the run can be evaluated and
+    deployed by name without the registry knowing the dataset."""
+    rec: dict = {"file": info_.file, "sha256": info_.sha256}
+    if info_.name not in names():
+        rec["info"] = demos.info_to_dict(info_)
+    return rec
+
+
+def info_for_run(config: dict) -> DatasetInfo:
+    """The ``DatasetInfo`` a run was trained on (registered, or stored with the run)."""
+    stored = (config.get("data") or {}).get("info")
+    if stored is not None:
+        return demos.info_from_dict(stored)
+    return info(config["dataset"])
+
+
+def dataset_source(config: dict) -> str:
+    """What ``load`` takes to re-read a run's data: the registered name, or for own
+    demonstrations the file the run was trained from."""
+    data = config.get("data") or {}
+    if data.get("info") is not None and data.get("file"):
+        return str(data["file"])
+    return config["dataset"]
+
+
+def load_for_run(config: dict, split: str, data_dir: str | os.PathLike | None = None,
+                 dataset: str | None = None, run: str | os.PathLike = "the run"
+                 ) -> InteractionDataset:
+    """Load ``split`` of the data a run was trained on; ``dataset`` overrides where it is read
+    from (a registered name or an own-demonstrations path) but must be the same dataset."""
+    trained = config["dataset"]
+    source = dataset or dataset_source(config)
+    if not demos.is_demos_path(source) and source != trained:  # refuse before reading any file
+        raise _other_dataset(run, trained, source)
+    if demos.is_demos_path(source) and not Path(source).is_file():
+        raise DataError(f"{run} was trained on your own demonstrations '{trained}' from "
+                        f"{source}; that file is not there. Pass --dataset PATH.npz (the same "
+                        "demonstrations file, moved).")
+    ds = load(str(source), split, data_dir)
+    if ds.name != trained:
+        raise _other_dataset(run, trained, f"{ds.name}' ('{source}")
+    return ds
+
+
+def _other_dataset(run: str | os.PathLike, trained: str, given: str) -> CheckpointError:
+    return CheckpointError(f"{run} was trained on '{trained}', not '{given}': its inputs and "
+                           "targets mean different things; use its own dataset or train a "
+                           "model for this one")
 
 
 def search_dirs(data_dir: str | os.PathLike | None = None) -> list[Path]:
@@ -206,7 +260,12 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
 
     >>> ds = load("nuisi-pepper", "train")            # doctest: +SKIP
     >>> x, y = ds.samples(0)  # (K, 90) human windows, (K, 20) next robot windows
+
+    ``name`` may also be the path of an own-demonstrations ``.npz`` (``save_demos``).
     """
+    if demos.is_demos_path(name):
+        info_, trajectories = demos.read_demos(name, split)
+        return InteractionDataset(info_, split, trajectories)
     spec = get_spec(name)
     if split not in SPLITS:
         raise DataError(f"unknown split '{split}' for '{name}'; use one of {SPLITS} (the "

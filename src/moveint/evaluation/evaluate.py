@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from moveint.datasets import InteractionDataset, load
+from moveint.datasets import InteractionDataset, load_for_run
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
 from moveint.evaluation.paper import paper_value
@@ -49,12 +49,8 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
     run = Path(run_dir)
     predictor = load_predictor(run)
     cfg = predictor.config
-    name = dataset or cfg["dataset"]
-    if name != cfg["dataset"]:
-        raise CheckpointError(f"{run} was trained on '{cfg['dataset']}', not '{name}': its "
-                              "inputs/targets mean different things; evaluate it on its own "
-                              "dataset or train a model for this one")
-    ds = load(name, split, data_dir)
+    ds = load_for_run(cfg, split, data_dir, dataset, run)
+    name = ds.name
     dims = cfg.get("dims") or [cfg["model"]["input_dim"], cfg["model"]["target_dim"]]
     if tuple(dims) != (ds.info.input_dim, ds.info.target_dim):
         raise CheckpointError(f"{run}: model {dims[0]}->{dims[1]} does not fit '{name}' "

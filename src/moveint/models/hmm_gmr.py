@@ -114,12 +114,16 @@ def em(x: np.ndarray, lengths: list[int], hmm: HMM, shrinkage: float, max_iter: 
        min_iter: int = 3, tol: float = 1e-2) -> tuple[HMM, list[float]]:
     """Baum-Welch (scaled forward-backward) with the shrunk M-step; returns the HMM and the
     mean per-window log-likelihood of each E-step. A state with no responsibility keeps its
-    previous Gaussian."""
+    previous Gaussian. When learnt zero transitions leave a window with no admissible state
+    (the scaled forward variable vanishes: NaN posteriors), EM stops at the last finite model
+    instead of returning NaN parameters."""
     history: list[float] = []
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(int)
     for it in range(max_iter):
         log_b = gmr.gaussian_logpdf(x, hmm.mu, hmm.sigma)  # (N, K)
         gam, xi, den, ll = gmr.forward_backward_many(log_b, lengths, hmm.pi, hmm.A)
+        if not (np.isfinite(gam).all() and np.isfinite(xi).all()):
+            break
         counts = gam.sum(0)
         mu, scatter = gmr.weighted_moments(x, gam / (counts + _REALMIN))
         sigma = shrunk_covariances(scatter, counts, shrinkage)

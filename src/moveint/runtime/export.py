@@ -87,7 +87,7 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         raise CheckpointError(f"{run}: ONNX export failed ({type(exc).__name__}: {exc})") from exc
     finally:
         logger.setLevel(level)
-    info = registry.info(cfg["dataset"])
+    info = registry.info_for_run(cfg)
     meta = {
         "moveint.dataset": cfg["dataset"],
         "moveint.window": str(mc.window),

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from moveint.datasets import load
+from moveint.datasets import load_for_run
 from moveint.datasets.base import DatasetInfo, Trajectory
-from moveint.errors import CheckpointError, DataError
+from moveint.errors import DataError
 from moveint.evaluation.measure import window_errors
 from moveint.runtime.conventions import offline_resample_step
 from moveint.runtime.policy import ReactivePolicy
@@ -107,10 +107,8 @@ def play(run_dir: str | os.PathLike, dataset: str | None = None, trajectory: int
 
     run = Path(run_dir)
     cfg = read_config(run)
-    name = dataset or cfg["dataset"]
-    if name != cfg["dataset"]:
-        raise CheckpointError(f"{run} was trained on '{cfg['dataset']}', not '{name}'")
-    ds = load(name, split, data_dir)
+    ds = load_for_run(cfg, split, data_dir, dataset, run)
+    name = ds.name
     if not 0 <= trajectory < len(ds):
         raise DataError(f"{name} [{split}] has trajectories 0..{len(ds) - 1}, not {trajectory}")
     traj, info = ds[trajectory], ds.info

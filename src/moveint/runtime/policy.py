@@ -213,7 +213,7 @@ class ReactivePolicy:
         run = Path(run_dir)
         opts = PolicyOptions(**options)
         step, cfg = _make_backend(backend, run, weights, onnx_path)
-        return cls(step, registry.info(cfg["dataset"]), cfg["model"], opts)
+        return cls(step, registry.info_for_run(cfg), cfg["model"], opts)
 
     # -- state ---------------------------------------------------------------------------------
     def reset(self) -> None:

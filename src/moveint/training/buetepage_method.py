@@ -38,9 +38,16 @@ import numpy as np
 import torch
 
 import moveint
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
+from moveint.datasets import (
+    DatasetInfo,
+    InteractionDataset,
+    Trajectory,
+    data_record,
+    load,
+    split_validation,
+)
 from moveint.datasets.windowing import num_windows
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
 from moveint.models.blocks import reparameterize
 from moveint.models.buetepage import (
@@ -118,17 +125,20 @@ class Scenario:
 def scenario_for(info: DatasetInfo, human_side: str = "auto") -> Scenario:
     """Which stages run, in which order, and where the human side comes from."""
     if human_side not in HUMAN_SIDES:
-        raise ValueError(f"human_side must be one of {HUMAN_SIDES}, not {human_side!r}")
+        raise ConfigError(f"human_side must be one of {HUMAN_SIDES}, not {human_side!r}")
     if info.robot_is_cartesian:
         if human_side not in ("auto", "hhi"):
-            raise ValueError(f"'{info.name}' is an HHI scenario: human_side must be 'auto'")
+            raise ConfigError(f"'{info.name}' is an HHI scenario: human_side must be 'auto'")
         return Scenario("hhi", "hhi-stages", ("human_vae", "tdm"), "human")
     if human_side == "auto":
-        human_side = "robot-partner" if info.name == "buetepage-yumi" else "hhi"
+        # Yumi's HHI data (Bütepage HHI) is not here; own demonstrations have none: the human
+        # side is then learnt from the dataset's own human windows, as for Yumi
+        has_hhi = info.name in HHI_SOURCE and info.name != "buetepage-yumi"
+        human_side = "hhi" if has_hhi else "robot-partner"
     if human_side == "hhi":
         if info.name not in HHI_SOURCE:
-            raise ValueError(f"no HHI dataset is known for '{info.name}'; use human_side="
-                             "'robot-partner' or 'single'")
+            raise ConfigError(f"no HHI dataset is known for '{info.name}'; use human_side="
+                              "'robot-partner' or 'single'")
         return Scenario("hri", "hhi", ("import_hhi", "robot_vae", "hri"), "human",
                         HHI_SOURCE[info.name])
     if human_side == "robot-partner":
@@ -457,7 +467,7 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
             "method": METHOD, "dataset": ds.name, "dims": [info.input_dim, info.target_dim],
             "model": mcfg.to_dict(), "train": tc.to_dict(), "human_side": human_side,
             "deviation": _deviation(info, sc),
-            "data": {"file": info.file, "sha256": info.sha256},
+            "data": data_record(info),
             "splits": {"fit": [t.index for t in fit_ds], "val": [t.index for t in val_ds]},
             "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
                          "python": platform.python_version()}}

@@ -23,9 +23,16 @@ from typing import Any
 import numpy as np
 
 import moveint
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
+from moveint.datasets import (
+    DatasetInfo,
+    InteractionDataset,
+    Trajectory,
+    data_record,
+    load,
+    split_validation,
+)
 from moveint.datasets.safe_npz import load_npz
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
 from moveint.models import hmm_gmr as H
 from moveint.training import checkpoint as ck
@@ -98,7 +105,7 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
                 window=ds.info.window, **model_kw)
     config = {"method": "hmm-gmr", "dataset": ds.name,
               "dims": [ds.info.input_dim, ds.info.target_dim], "train": train,
-              "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+              "data": data_record(ds.info),
               "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
               "deviation": "", "versions": {"moveint": moveint.__version__,
                                             "numpy": np.__version__,
@@ -128,7 +135,11 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
             if progress:
                 print(f"  hmm-gmr {ds.name}: K={k:<3} n0={n0:<6g} val={row['val_error']:.4g} "
                       f"({row['seconds']:.0f} s)", flush=True)
-    best = min(done.values(), key=lambda r: (r["val_error"], r["num_states"], r["shrinkage"]))
+    finite = [r for r in done.values() if np.isfinite(r["val_error"])]
+    if not finite:
+        raise ConfigError(f"{run}: every (K, n0) of the grid gave a non-finite validation error "
+                          f"on '{ds.name}'; try fewer states or more shrinkage (states=, shrinkage=)")
+    best = min(finite, key=lambda r: (r["val_error"], r["num_states"], r["shrinkage"]))
     cfg = H.HMMGMRConfig(num_states=best["num_states"], shrinkage=best["shrinkage"], **base)
     t0 = time.perf_counter()
     model = H.fit(_joint(ds), cfg, seed)  # refit on all training trajectories

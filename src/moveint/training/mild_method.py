@@ -45,9 +45,16 @@ import numpy as np
 import torch
 
 import moveint
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
+from moveint.datasets import (
+    DatasetInfo,
+    InteractionDataset,
+    Trajectory,
+    data_record,
+    load,
+    split_validation,
+)
 from moveint.datasets.safe_npz import load_npz
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
 from moveint.models import mild as M
 from moveint.models.config import JsonConfig
@@ -89,7 +96,10 @@ def stage_of(info: DatasetInfo) -> str:
         return "hri"
     if info.robot_is_cartesian and info.input_dim == info.target_dim:
         return "hhi"
-    raise CheckpointError(f"MILD has no published wiring for '{info.name}'")
+    raise ConfigError(f"MILD has no published wiring for '{info.name}': it needs the paper's "
+                      "HHI stage for this dataset (nuisi-pepper, buetepage-pepper, "
+                      "buetepage-yumi) or a human-human dataset; compare own demonstrations "
+                      "with --methods moveint hmm-gmr buetepage")
 
 
 def _sha256(path: Path) -> str:
@@ -157,7 +167,7 @@ def _base_config(ds: InteractionDataset, cfg: M.MILDConfig, tr: MILDTrain,
                  fit: InteractionDataset, val: InteractionDataset) -> dict[str, Any]:
     return {"method": "mild", "dataset": ds.name, "dims": [cfg.input_dim, cfg.target_dim],
             "stage": cfg.stage, "model": cfg.to_dict(), "train": tr.to_dict(),
-            "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+            "data": data_record(ds.info),
             "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
             "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
                          "numpy": np.__version__, "python": platform.python_version()}}

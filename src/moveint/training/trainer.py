@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 import moveint
-from moveint.datasets import InteractionDataset, load, split_validation
+from moveint.datasets import InteractionDataset, data_record, load, split_validation
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
@@ -184,7 +184,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         ck.save_json(run / ck.CONFIG, {
             "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
             "model": model.to_dict(),
-            "train": config.to_dict(), "data": {"file": ds.info.file, "sha256": ds.info.sha256},
+            "train": config.to_dict(), "data": data_record(ds.info),
             "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
                          "python": platform.python_version()}})
         (run / ck.HISTORY).unlink(missing_ok=True)

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, registry
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load_for_run, registry
 from moveint.errors import CheckpointError, DataError
 from moveint.training.methods import Predictor, load_predictor
 
@@ -99,7 +99,7 @@ def load_split(config: dict[str, Any], split: str, data_dir: str | os.PathLike |
     """The ``split`` of the dataset a run was trained on."""
     if "dataset" not in config:
         raise CheckpointError("the run's config names no dataset")
-    return load(config["dataset"], split, resolve_data_dir(config, data_dir))
+    return load_for_run(config, split, resolve_data_dir(config, data_dir))
 
 
 def _check(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

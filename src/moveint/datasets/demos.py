@@ -1,0 +1,209 @@
+"""Your own demonstrations: one pickle-free ``.npz`` that every command takes as ``--dataset``.
+
+You record, per demonstration, the tracked 3D positions of the human's joints and the robot's
+side frame by frame with it: joint angles (``robot_kind="joints"``) or 3D points
+(``"cartesian"``, e.g. a second person). moveint then builds the features exactly as for the
+registered datasets: human ``[positions, velocities]`` with the velocity taken as the first
+difference per frame (so the runtime can rebuild it from a live tracker), the robot's angles as
+they are, or its points as ``[positions, velocities]``.
+
+File layout (format ``moveint-demos/1``; every entry is a plain numeric or string array):
+
+* ``__meta__``: a JSON string: format, name, action names, human joint names, robot joint
+  names, robot kind, sample rate, units;
+* ``{split}/actions``: (n,) int, the action id of each trajectory of ``split`` (train, test);
+* ``{split}/{i}/human``: (T_i, 3 Jh) positions, ``{split}/{i}/robot``: (T_i, Jr) angles or
+  (T_i, 3 Jr) positions, frame-aligned.
+
+The Table II measure follows the robot kind: for ``joints`` the squared error is averaged over
+the angles (as for Pepper and YuMi); for ``cartesian`` each window is viewed as points
+(positions and velocities) whose squared distances are averaged and reported x100, as for the
+human-human rows.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from moveint.datasets.base import DatasetInfo, Trajectory
+from moveint.datasets.formats import check_trajectory
+from moveint.datasets.safe_npz import load_npz
+from moveint.datasets.transforms import with_velocity
+from moveint.datasets.windowing import WINDOW
+from moveint.errors import DataError
+
+FORMAT = "moveint-demos/1"
+SPLITS = ("train", "test")
+ROBOT_KINDS = ("joints", "cartesian")
+
+Demo = tuple[np.ndarray, np.ndarray, int | str]  # (human (T, 3 Jh), robot (T, Dr), action)
+
+
+def is_demos_path(name: str | os.PathLike) -> bool:
+    """True for a path to a ``.npz`` file (as opposed to a registered dataset name)."""
+    return str(name).endswith(".npz")
+
+
+def _points(agent: str, joints: Sequence[str]) -> tuple[str, ...]:
+    """``agent.joint.c`` names of ``[positions, velocities]`` (the registered datasets' scheme)."""
+    pos = [f"{agent}.{j}.{c}" for j in joints for c in "xyz"]
+    return tuple(pos + [f"{agent}.{j}.v{c}" for j in joints for c in "xyz"])
+
+
+def _raw_columns(meta: dict) -> tuple[int, int]:
+    """Columns of the recorded human and robot arrays."""
+    n_r = len(meta["robot_joints"]) * (3 if meta["robot_kind"] == "cartesian" else 1)
+    return 3 * len(meta["human_joints"]), n_r
+
+
+def _info(meta: dict, path: Path | None) -> DatasetInfo:
+    if meta["robot_kind"] == "joints":
+        robot_layout = tuple(f"robot.{j}" for j in meta["robot_joints"])
+        err = dict(error_groups=len(robot_layout), error_coords=1, error_scale=1.0,
+                   error_unit=f"({meta['robot_units']})^2", robot_is_cartesian=False)
+    else:
+        robot_layout = _points("robot", meta["robot_joints"])
+        err = dict(error_groups=len(robot_layout) // 3, error_coords=3, error_scale=100.0,
+                   error_unit=f"x100 ({meta['robot_units']})^2", robot_is_cartesian=True)
+    return DatasetInfo(
+        name=meta["name"], description=meta.get("description") or "own demonstrations",
+        action_names=tuple(meta["action_names"]), sample_rate=float(meta["sample_rate"]),
+        source_rate=float(meta["sample_rate"]), human_layout=_points("human", meta["human_joints"]),
+        robot_layout=robot_layout, human_units=f"{meta['human_units']} (pos), per frame (vel)",
+        robot_units=meta["robot_units"], file=None if path is None else str(path),
+        source=f"own demonstrations ({FORMAT})", window=int(meta.get("window", WINDOW)), **err)
+
+
+def _check_meta(meta: dict, where: str) -> None:
+    from moveint.datasets.registry import names  # the registry imports this module
+
+    if meta.get("format") != FORMAT:
+        raise DataError(f"{where}: format {meta.get('format')!r}, expected '{FORMAT}' (write the "
+                        "file with moveint.datasets.save_demos)")
+    if not str(meta.get("name", "")).strip():
+        raise DataError(f"{where}: the dataset needs a name")
+    if meta["name"] in names():
+        raise DataError(f"{where}: name '{meta['name']}' is a registered dataset; give your "
+                        "demonstrations their own name")
+    if meta.get("robot_kind") not in ROBOT_KINDS:
+        raise DataError(f"{where}: robot_kind {meta.get('robot_kind')!r}; use one of {ROBOT_KINDS}")
+    for key in ("action_names", "human_joints", "robot_joints"):
+        if not meta.get(key):
+            raise DataError(f"{where}: '{key}' is empty")
+    if not float(meta.get("sample_rate", 0)) > 0:
+        raise DataError(f"{where}: sample_rate must be > 0 Hz, not {meta.get('sample_rate')}")
+
+
+def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: Sequence[Demo], *,
+               action_names: Sequence[str], human_joints: Sequence[str],
+               robot_joints: Sequence[str], sample_rate: float, robot_kind: str = "joints",
+               human_units: str = "m", robot_units: str = "rad", description: str = "",
+               window: int = WINDOW) -> Path:
+    """Write demonstrations as a ``moveint-demos/1`` file; returns its path.
+
+    Each demo is ``(human, robot, action)``: ``human`` (T, 3 len(human_joints)) the tracked x, y, z
+    of each human joint in order; ``robot`` (T, len(robot_joints)) angles, or for
+    ``robot_kind="cartesian"`` (T, 3 len(robot_joints)) points; ``action`` a name or an id.
+    Both agents are sampled together at ``sample_rate``. Every demo is checked here (numeric,
+    finite, the declared columns, equal lengths, at least two windows), so a bad recording is
+    reported when it is saved, not in the middle of training. The test split is what
+    ``moveint evaluate`` scores; training never reads it.
+    """
+    path = Path(path)
+    if not is_demos_path(path):
+        raise DataError(f"{path}: the file name must end in .npz")
+    meta = {"format": FORMAT, "name": name, "description": description,
+            "action_names": list(action_names), "human_joints": list(human_joints),
+            "robot_joints": list(robot_joints), "robot_kind": robot_kind,
+            "sample_rate": float(sample_rate), "human_units": human_units,
+            "robot_units": robot_units, "window": int(window)}
+    _check_meta(meta, str(path))
+    n_h, n_r = _raw_columns(meta)
+    arrays: dict[str, np.ndarray] = {"__meta__": np.array(json.dumps(meta))}
+    for split, split_demos in (("train", train), ("test", test)):
+        if not split_demos:
+            raise DataError(f"{path}: the {split} split is empty; give at least one demonstration")
+        actions = []
+        for i, (human, robot, action) in enumerate(split_demos):
+            where = f"{path}: {split} demonstration {i}"
+            h, r = _check_pair(human, robot, n_h, n_r, window, where)
+            actions.append(_action_id(action, meta["action_names"], where))
+            arrays[f"{split}/{i}/human"], arrays[f"{split}/{i}/robot"] = h, r
+        arrays[f"{split}/actions"] = np.asarray(actions, dtype=np.int64)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.npz")  # written whole, then renamed: never half a file
+    np.savez_compressed(tmp, **arrays)
+    os.replace(tmp, path)
+    return path
+
+
+def _check_pair(human: np.ndarray, robot: np.ndarray, n_h: int, n_r: int, window: int,
+                where: str) -> tuple[np.ndarray, np.ndarray]:
+    h = check_trajectory(human, f"{where} (human, x y z per joint)", n_h, window)
+    r = check_trajectory(robot, f"{where} (robot)", n_r, window)
+    if len(h) != len(r):
+        raise DataError(f"{where}: human has {len(h)} frames but robot {len(r)}; the two agents "
+                        "must be sampled together, frame by frame")
+    return h, r
+
+
+def _action_id(action: int | str, names: list[str], where: str) -> int:
+    if isinstance(action, str):
+        if action not in names:
+            raise DataError(f"{where}: action '{action}' is not one of {names}")
+        return names.index(action)
+    a = int(action)
+    if not 0 <= a < len(names):
+        raise DataError(f"{where}: action id {a} outside 0..{len(names) - 1} ({names})")
+    return a
+
+
+def _entry(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
+    if key not in arrays:
+        raise DataError(f"{path}: missing entry '{key}'; the file is incomplete (write it again "
+                        "with moveint.datasets.save_demos)")
+    return arrays[key]
+
+
+def read_demos(path: str | os.PathLike, split: str) -> tuple[DatasetInfo, list[Trajectory]]:
+    """The ``DatasetInfo`` and the trajectories (features built) of one split of a demos file."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: no such file (own demonstrations are written with "
+                        "moveint.datasets.save_demos)")
+    if split not in SPLITS:
+        raise DataError(f"unknown split '{split}' for '{path}'; use one of {SPLITS}")
+    arrays = load_npz(path)
+    if "__meta__" not in arrays:
+        raise DataError(f"{path}: not a moveint demonstrations file (no '__meta__' entry); "
+                        "registered datasets are passed by name (`moveint data list`)")
+    meta = json.loads(str(arrays["__meta__"]))
+    _check_meta(meta, str(path))
+    info = _info(meta, path)
+    n_h, n_r = _raw_columns(meta)
+    out = []
+    for i, a in enumerate(np.asarray(_entry(arrays, f"{split}/actions", path)).ravel()):
+        where = f"{path}[{split}/{i}]"
+        h, r = _check_pair(_entry(arrays, f"{split}/{i}/human", path),
+                           _entry(arrays, f"{split}/{i}/robot", path), n_h, n_r, info.window, where)
+        robot = with_velocity(r) if info.robot_is_cartesian else r
+        out.append(Trajectory(human=with_velocity(h), robot=robot,
+                              action=_action_id(int(a), list(info.action_names), where), index=i,
+                              raw=np.concatenate([h, r], axis=1)))
+    return info, out
+
+
+def info_to_dict(info: DatasetInfo) -> dict:
+    """JSON-able ``DatasetInfo`` (stored next to runs trained on own demonstrations)."""
+    return asdict(info)
+
+
+def info_from_dict(d: dict) -> DatasetInfo:
+    tuples = ("action_names", "human_layout", "robot_layout")
+    return DatasetInfo(**{k: tuple(v) if k in tuples else v for k, v in d.items()})

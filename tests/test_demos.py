@@ -1,0 +1,191 @@
+"""Own demonstrations (moveint-demos/1 files): format, checks, and the whole user path."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from moveint.datasets import info_for_run, load, save_demos
+from moveint.datasets.transforms import with_velocity
+from moveint.errors import CheckpointError, DataError
+from moveint.evaluation.evaluate import evaluate
+from moveint.runtime import ReactivePolicy
+from moveint.training import TrainConfig, train
+from moveint.training import checkpoint as ck
+
+JOINTS = ["shoulder", "elbow", "wrist"]
+ROBOT = ["s_pitch", "s_roll", "e_yaw", "e_roll"]
+
+
+def _demo(action: int, rng: np.random.Generator, frames: int = 60) -> tuple[np.ndarray, np.ndarray, str]:
+    t = np.linspace(0, 2 * np.pi, frames)[:, None]
+    human = 0.2 * np.sin((action + 1) * t + np.arange(9)) + 0.003 * rng.standard_normal((frames, 9))
+    robot = 0.5 * np.sin((action + 1) * t + 0.3 + np.arange(4))
+    return human, robot, ["wave", "push"][action]
+
+
+def _save(path, name: str = "my-demos", n_train: int = 6, seed: int = 0, **kw):
+    rng = np.random.default_rng(seed)
+    return save_demos(path, name, [_demo(i % 2, rng) for i in range(n_train)],
+                      [_demo(i % 2, rng) for i in range(2)], action_names=["wave", "push"],
+                      human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30, **kw)
+
+
+def test_round_trip_builds_the_registered_feature_layout(tmp_path):
+    rng = np.random.default_rng(0)
+    train_demos = [_demo(i % 2, rng) for i in range(4)]
+    path = save_demos(tmp_path / "d.npz", "my-demos", train_demos, train_demos[:1],
+                      action_names=["wave", "push"], human_joints=JOINTS, robot_joints=ROBOT,
+                      sample_rate=30)
+    ds = load(str(path), "train")
+    assert ds.name == "my-demos" and len(ds) == 4 and list(ds.actions) == [0, 1, 0, 1]
+    # human [pos, vel] with the velocity as the first difference per frame, as NuiSI
+    np.testing.assert_array_equal(ds[1].human, with_velocity(train_demos[1][0]))
+    np.testing.assert_array_equal(ds[1].robot, train_demos[1][1])
+    info = ds.info
+    assert info.human_layout[:3] == ("human.shoulder.x", "human.shoulder.y", "human.shoulder.z")
+    assert info.human_layout[9] == "human.shoulder.vx" and len(info.human_layout) == 18
+    assert info.robot_layout == tuple(f"robot.{j}" for j in ROBOT)
+    assert (info.input_dim, info.target_dim) == (90, 20)
+    assert (info.error_groups, info.error_coords, info.error_scale) == (4, 1, 1.0)
+    assert len(load(str(path), "test")) == 1
+
+
+def test_cartesian_robot_gets_positions_and_velocities(tmp_path):
+    rng = np.random.default_rng(1)
+    demos = [(h, h[:, ::-1].copy(), "wave") for h, _, _ in (_demo(0, rng) for _ in range(2))]
+    path = save_demos(tmp_path / "c.npz", "hh", demos, demos[:1], action_names=["wave"],
+                      human_joints=JOINTS, robot_joints=JOINTS, sample_rate=20,
+                      robot_kind="cartesian", robot_units="m")
+    ds = load(str(path), "train")
+    np.testing.assert_array_equal(ds[0].robot, with_velocity(demos[0][1]))
+    assert ds.info.robot_is_cartesian and ds.info.error_groups == 6 and ds.info.error_coords == 3
+    assert ds.info.error_scale == 100.0
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda h, r: (np.where(np.arange(len(h))[:, None] == 7, np.nan, h), r), r"frame 7"),
+    (lambda h, r: (h[:, :8], r), r"shape \(60, 8\), expected \(T, 9\)"),
+    (lambda h, r: (h[:9], r[:9]), "shorter than two windows"),
+    (lambda h, r: (h, r[:-1]), "human has 60 frames but robot 59"),
+])
+def test_bad_demonstrations_are_named_when_saved(tmp_path, change, match):
+    rng = np.random.default_rng(0)
+    good = [_demo(0, rng) for _ in range(3)]
+    h, r = change(good[2][0], good[2][1])
+    bad = [*good[:2], (h, r, "wave")]
+    with pytest.raises(DataError, match=match) as exc:
+        save_demos(tmp_path / "d.npz", "x", bad, good[:1], action_names=["wave"],
+                   human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    assert "train demonstration 2" in str(exc.value) and str(tmp_path / "d.npz") in str(exc.value)
+    assert not (tmp_path / "d.npz").exists()
+
+
+def test_bad_metadata_is_refused(tmp_path):
+    rng = np.random.default_rng(0)
+    demos = [_demo(0, rng)]
+    kw = dict(action_names=["wave"], human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    with pytest.raises(DataError, match="is not one of"):
+        save_demos(tmp_path / "d.npz", "x", [(*demos[0][:2], "jump")], demos, **kw)
+    with pytest.raises(DataError, match="registered dataset"):
+        save_demos(tmp_path / "d.npz", "nuisi-pepper", demos, demos, **kw)
+    with pytest.raises(DataError, match="must end in .npz"):
+        save_demos(tmp_path / "d.csv", "x", demos, demos, **kw)
+    with pytest.raises(DataError, match="test split is empty"):
+        save_demos(tmp_path / "d.npz", "x", demos, [], **kw)
+    with pytest.raises(DataError, match="robot_kind"):
+        save_demos(tmp_path / "d.npz", "x", demos, demos, robot_kind="angles", **kw)
+
+
+def test_unreadable_files_name_the_problem(tmp_path):
+    with pytest.raises(DataError, match="no such file"):
+        load(str(tmp_path / "missing.npz"))
+    np.savez(tmp_path / "other.npz", train_data=np.zeros((3, 3)))
+    with pytest.raises(DataError, match="not a moveint demonstrations file"):
+        load(str(tmp_path / "other.npz"))
+    path = _save(tmp_path / "d.npz")
+    arrays = dict(np.load(path))
+    del arrays["train/3/robot"]
+    np.savez(tmp_path / "cut.npz", **arrays)
+    with pytest.raises(DataError, match="missing entry 'train/3/robot'"):
+        load(str(tmp_path / "cut.npz"))
+
+
+def test_train_evaluate_and_deploy_without_the_registry(tmp_path):
+    path = _save(tmp_path / "d.npz")
+    run = train(str(path), tmp_path / "run", config=TrainConfig(epochs=3), progress=False,
+                tensorboard=False)
+    cfg = ck.load_json(run / ck.CONFIG)
+    assert cfg["dataset"] == "my-demos" and cfg["data"]["file"] == str(path)
+    assert info_for_run(cfg) == load(str(path)).info
+    first = evaluate(run)
+    assert [s.action for s in first.scores] == ["wave", "push"]
+    # the robot needs no data file: the run carries the dataset's description
+    moved = tmp_path / "elsewhere" / "d.npz"
+    moved.parent.mkdir()
+    shutil.move(path, moved)
+    policy = ReactivePolicy.from_run(run)
+    out = policy.step(np.zeros(9))
+    assert out is not None
+    with pytest.raises(DataError, match=r"that file is not there.*--dataset PATH\.npz"):
+        evaluate(run)
+    again = evaluate(run, dataset=str(moved))
+    assert [s.mean for s in again.scores] == [s.mean for s in first.scores]
+    other = _save(tmp_path / "o.npz", name="other-demos")
+    with pytest.raises(CheckpointError, match="trained on 'my-demos', not 'other-demos'"):
+        evaluate(run, dataset=str(other))
+    with pytest.raises(CheckpointError, match="trained on 'my-demos', not 'nuisi-pepper'"):
+        evaluate(run, dataset="nuisi-pepper")
+
+
+def test_cli_resume_and_reproduce_on_a_demos_file(tmp_path, monkeypatch):
+    import torch
+
+    from moveint.training import trainer
+
+    path = _save(tmp_path / "d.npz")
+    cfg = TrainConfig(epochs=3, seed=1)
+    full = train(str(path), tmp_path / "full", config=cfg, progress=False, tensorboard=False)
+    real, calls = trainer.validation_error, {"n": 0}
+
+    def dies_in_epoch_two(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(trainer, "validation_error", dies_in_epoch_two)
+    with pytest.raises(KeyboardInterrupt):
+        train(str(path), tmp_path / "cut", config=cfg, progress=False, tensorboard=False)
+    monkeypatch.setattr(trainer, "validation_error", real)
+
+    def cli(*args: str) -> str:
+        res = subprocess.run([sys.executable, "-m", "moveint.cli", *args], capture_output=True,
+                             text=True, cwd=tmp_path, timeout=600)
+        assert res.returncode == 0, res.stderr
+        return res.stdout
+
+    cli("train", "--resume", "cut", "--no-eval")  # finds the data through the recorded file
+    a, b = ck.load_weights(full / ck.LAST), ck.load_weights(tmp_path / "cut" / ck.LAST)
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    out = cli("reproduce", "--dataset", str(path), "--seeds", "0", "--epochs", "2", "--out", "rp")
+    assert (tmp_path / "rp" / "my-demos" / "moveint-seed0" / ck.BEST).is_file()
+    assert "wave" in out and "push" in out
+
+
+def test_baselines_wiring_for_own_demonstrations(tmp_path):
+    from moveint.errors import ConfigError
+    from moveint.training.buetepage_method import scenario_for
+    from moveint.training.mild_method import stage_of
+
+    info = load(str(_save(tmp_path / "d.npz"))).info
+    # no HHI data of its own: the human side is learnt from its human windows, as for Yumi
+    assert scenario_for(info).human_side == "robot-partner"
+    with pytest.raises(ConfigError, match="no HHI dataset is known for 'my-demos'"):
+        scenario_for(info, "hhi")
+    with pytest.raises(ConfigError, match="--methods moveint hmm-gmr buetepage"):
+        stage_of(info)
