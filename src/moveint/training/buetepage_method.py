@@ -38,14 +38,7 @@ import numpy as np
 import torch
 
 import moveint
-from moveint.datasets import (
-    DatasetInfo,
-    InteractionDataset,
-    Trajectory,
-    data_record,
-    load,
-    split_validation,
-)
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
 from moveint.datasets.windowing import num_windows
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error

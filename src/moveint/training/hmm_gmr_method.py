@@ -23,14 +23,7 @@ from typing import Any
 import numpy as np
 
 import moveint
-from moveint.datasets import (
-    DatasetInfo,
-    InteractionDataset,
-    Trajectory,
-    data_record,
-    load,
-    split_validation,
-)
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
