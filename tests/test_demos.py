@@ -189,3 +189,13 @@ def test_baselines_wiring_for_own_demonstrations(tmp_path):
         scenario_for(info, "hhi")
     with pytest.raises(ConfigError, match="--methods moveint hmm-gmr buetepage"):
         stage_of(info)
+
+
+def test_figures_need_named_joint_columns():
+    from moveint.viz.data import positions
+
+    with pytest.raises(DataError, match="agent.joint.x/y/z"):
+        positions(np.zeros((4, 6)), tuple(f"h{k}" for k in range(6)))
+    layout = ("human.wrist.x", "human.wrist.y", "human.wrist.z", "human.wrist.vx", "human.wrist.vy",
+              "human.wrist.vz")
+    assert positions(np.arange(6.0)[None], layout).tolist() == [[[0.0, 1.0, 2.0]]]

@@ -195,6 +195,11 @@ def arm_chains(joints: list[str]) -> list[list[int]]:
 def positions(features: np.ndarray, layout: tuple[str, ...]) -> np.ndarray:
     """Joint positions ``(..., J, 3)`` from per-frame features ``(..., D)``."""
     cols = [c for _, c in joint_columns(layout)]
+    if not cols:
+        shown = ", ".join(layout[:4]) + (", ..." if len(layout) > 4 else "")
+        raise DataError(f"the figure draws 3D arms from columns named agent.joint.x/y/z, and the "
+                        f"layout ({shown}) has none; datasets written by "
+                        "moveint.datasets.save_demos are named that way")
     return np.asarray(features)[..., np.asarray(cols)]
 
 
