@@ -72,6 +72,10 @@ def _data_download(args: argparse.Namespace) -> None:
     print(f"{args.name}: {result.nbytes} bytes, sha256 {result.sha256} {note}")
 
 
+DATASET_HELP = ("a registered dataset (`moveint data list`) or the path of an own-demonstrations "
+                "file (.npz written by moveint.datasets.save_demos)")
+
+
 def _train_config(args: argparse.Namespace):  # noqa: ANN202
     from moveint.training import TrainConfig
 
@@ -184,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     dsub.add_parser("list", parents=[data_dir], help="datasets and whether they are present"
                     ).set_defaults(func=_data_list)
     info = dsub.add_parser("info", parents=[data_dir], help="splits, counts, rate, layout")
-    info.add_argument("name")
+    info.add_argument("name", help=DATASET_HELP)
     info.set_defaults(func=_data_info)
     dl = dsub.add_parser("download", parents=[data_dir], help="fetch an upstream file")
     dl.add_argument("name")
@@ -193,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     dl.set_defaults(func=_data_download)
 
     tr = sub.add_parser("train", parents=[data_dir], help="train MoVEInt on a dataset")
-    tr.add_argument("--dataset")
+    tr.add_argument("--dataset", help=DATASET_HELP)
     tr.add_argument("--out", help="new run directory")
     tr.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
     tr.add_argument("--epochs", type=int, default=400)
@@ -211,12 +215,14 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", parents=[data_dir], help="Table II measure of run(s)")
     ev.add_argument("run_dirs", nargs="+")
     ev.add_argument("--split", default="test", choices=["train", "test"])
-    ev.add_argument("--dataset", default=None, help="check the run against this dataset")
+    ev.add_argument("--dataset", default=None,
+                    help="read the test split from here (a registered name, or the moved "
+                         ".npz of own demonstrations); must be the run's dataset")
     ev.set_defaults(func=_evaluate)
 
     rp = sub.add_parser("reproduce", parents=[data_dir],
                         help="train + evaluate seeds, summarise beside the paper")
-    rp.add_argument("--dataset", default="synthetic")
+    rp.add_argument("--dataset", default="synthetic", help=DATASET_HELP)
     rp.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     rp.add_argument("--epochs", type=int, default=None,
                     help="default 400 (paper); 100 for synthetic")
@@ -232,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cp = sub.add_parser("compare", parents=[data_dir],
                         help="Table II rows of every method for one dataset")
-    cp.add_argument("--dataset", required=True)
+    cp.add_argument("--dataset", required=True, help=DATASET_HELP)
     cp.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS))
     cp.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     cp.add_argument("--epochs", type=int, default=400)
@@ -242,7 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     cv = sub.add_parser("cross-validate", parents=[data_dir],
                         help="judge a training setting on held-out training trajectories")
-    cv.add_argument("--dataset", required=True)
+    cv.add_argument("--dataset", required=True, help=DATASET_HELP)
     cv.add_argument("--out", required=True, help="root of this setting's fold runs")
     cv.add_argument("--against", metavar="ROOT", default=None,
                     help="root of the reference setting's fold runs (missing ones are trained "
