@@ -187,8 +187,7 @@ def test_baselines_wiring_for_own_demonstrations(tmp_path):
     assert scenario_for(info).human_side == "robot-partner"
     with pytest.raises(ConfigError, match="no HHI dataset is known for 'my-demos'"):
         scenario_for(info, "hhi")
-    with pytest.raises(ConfigError, match="--methods moveint hmm-gmr buetepage"):
-        stage_of(info)
+    assert stage_of(info) == "hri"  # MILD: its own HHI stage on the file, as for Yumi
 
 
 def test_figures_need_named_joint_columns():
@@ -199,3 +198,17 @@ def test_figures_need_named_joint_columns():
     layout = ("human.wrist.x", "human.wrist.y", "human.wrist.z", "human.wrist.vx", "human.wrist.vy",
               "human.wrist.vz")
     assert positions(np.arange(6.0)[None], layout).tolist() == [[[0.0, 1.0, 2.0]]]
+
+
+def test_compare_trains_every_neural_baseline_on_own_demonstrations(tmp_path):
+    from moveint.evaluation.compare import compare
+
+    path = _save(tmp_path / "d.npz")
+    c = compare(str(path), ["moveint", "mild", "buetepage"], [0], tmp_path / "cmp", epochs=2,
+                log=lambda *_: None)
+    assert c.dataset == "my-demos" and set(c.rows) == {"moveint", "mild", "buetepage"}
+    for rows in c.rows.values():
+        assert [r.action for r in rows] == ["wave", "push"]
+        assert all(np.isfinite(r.mean) for r in rows)
+    assert "no published MILD setup" in c.notes["mild"]
+    assert (tmp_path / "cmp" / "my-demos" / "mild-hhi-seed0" / ck.BEST).is_file()

@@ -125,11 +125,14 @@ def _reproduce(args: argparse.Namespace) -> None:
 
     epochs = args.epochs if args.epochs is not None else (100 if args.dataset == "synthetic"
                                                           else 400)
-    print(f"reproduce {args.dataset}: seeds {args.seeds}, {epochs} epochs, runs in "
-          f"{Path(args.out) / args.dataset}")
+    from moveint.datasets import info
+
+    name = info(args.dataset).name  # own demonstrations: the name in the file, not its path
+    print(f"reproduce {name}: seeds {args.seeds}, {epochs} epochs, runs in "
+          f"{Path(args.out) / name}")
     results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,
                               args.jobs, device=args.device, refit=args.refit)
-    print(format_summary(args.dataset, results[0].unit, args.seeds, rows))
+    print(format_summary(name, results[0].unit, args.seeds, rows))
 
 
 def _compare(args: argparse.Namespace) -> None:
@@ -138,7 +141,7 @@ def _compare(args: argparse.Namespace) -> None:
     c = compare(args.dataset, args.methods, args.seeds, args.out, args.epochs, args.data_dir,
                 args.jobs)
     print(format_text(c))
-    stem = Path(args.out) / args.dataset / "table2"
+    stem = Path(args.out) / c.dataset / "table2"
     print("saved " + ", ".join(str(p) for p in save(c, stem)))
 
 

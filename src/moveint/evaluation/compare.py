@@ -51,7 +51,7 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
         if dev:
             notes[m] = "; ".join(sorted(dev))
-    return Comparison(dataset, unit, seeds, rows, notes)
+    return Comparison(dataset_info(dataset).name, unit, seeds, rows, notes)
 
 
 def _cell(r: SeedSummary) -> str:

@@ -46,6 +46,9 @@ import torch
 
 import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
+from moveint.datasets.demos import is_demos_path
+from moveint.datasets.registry import info as dataset_info
+from moveint.datasets.registry import names as dataset_names
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
@@ -89,10 +92,10 @@ def stage_of(info: DatasetInfo) -> str:
         return "hri"
     if info.robot_is_cartesian and info.input_dim == info.target_dim:
         return "hhi"
-    raise ConfigError(f"MILD has no published wiring for '{info.name}': it needs the paper's "
-                      "HHI stage for this dataset (nuisi-pepper, buetepage-pepper, "
-                      "buetepage-yumi) or a human-human dataset; compare own demonstrations "
-                      "with --methods moveint hmm-gmr buetepage")
+    if info.name not in dataset_names():  # own demonstrations: wired like Yumi (itself as HHI)
+        return "hri"
+    raise ConfigError(f"MILD has no wiring for '{info.name}' (not an HHI dataset, and no HHI "
+                      f"stage is known for it; known: {', '.join(PUBLISHED_HHI)})")
 
 
 def _sha256(path: Path) -> str:
@@ -282,7 +285,8 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
 def _human_model(hhi_run: Path, hhi_dataset: str, seed: int, epochs: int
                  ) -> tuple[dict[str, Any], dict[str, torch.Tensor], list[HMM], dict[str, Any]]:
     cfg = ck.load_json(hhi_run / ck.CONFIG)
-    if cfg.get("method") != "mild" or cfg.get("stage") != "hhi" or cfg["dataset"] != hhi_dataset:
+    name = dataset_info(hhi_dataset).name if is_demos_path(hhi_dataset) else hhi_dataset
+    if cfg.get("method") != "mild" or cfg.get("stage") != "hhi" or cfg["dataset"] != name:
         raise CheckpointError(f"{hhi_run} is not a MILD HHI-stage run on '{hhi_dataset}'")
     got = (cfg["train"].get("seed"), cfg["train"].get("epochs"))
     if got != (seed, epochs):
@@ -316,10 +320,13 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     else:
         tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
                        val_fraction=val_fraction, num_threads=num_threads)
-        hhi_dataset = hhi_dataset or DEFAULT_HHI[ds.name]
+        hhi_dataset = hhi_dataset or DEFAULT_HHI.get(ds.name, dataset)  # own data: itself
         hhi_path = Path(hhi_run) if hhi_run is not None else run.parent / f"mild-hhi-seed{seed}"
     deviation = [FROM_SCRATCH] if hhi_dataset == "nuisi-hhi" else []
-    if hhi_dataset != PUBLISHED_HHI[ds.name]:
+    if ds.name not in PUBLISHED_HHI:
+        deviation.append("no published MILD setup for this dataset: human VAE + HMMs trained on "
+                         "its own trajectories with the robot as the second agent, as for Yumi")
+    elif hhi_dataset != PUBLISHED_HHI[ds.name]:
         deviation.append(f"human VAE + HMMs trained on '{hhi_dataset}' (published: "
                          f"'{PUBLISHED_HHI[ds.name]}', not available here); its first stage "
                          "uses the robot as the second agent, with its own VAE")
@@ -463,14 +470,12 @@ def fit_mild(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs:
     ``val_fraction`` (0.0), ``num_threads`` (1), ``lr`` (5e-4; both stages). HHI datasets also
     take MILDConfig overrides (e.g. ``num_states``).
     """
-    from moveint.datasets import info as dataset_info
-
     info = dataset_info(dataset)
     if stage_of(info) == "hhi":
         hri_only = {k: kw.pop(k) for k in ("variant", "cov_cond", "hhi_run", "hhi_dataset")
                     if k in kw}
         if any(v not in (None, False, 2) for v in hri_only.values()):
-            raise ValueError(f"{sorted(hri_only)} apply to MILD's HRI stage, not to '{dataset}' "
+            raise ConfigError(f"{sorted(hri_only)} apply to MILD's HRI stage, not to '{dataset}' "
                              "(its HHI stage has no variant)")
         return train_hhi(dataset, run_dir, seed=seed, epochs=epochs, data_dir=data_dir,
                          resume=resume, progress=progress, deviation=[FROM_SCRATCH]
