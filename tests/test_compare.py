@@ -33,3 +33,25 @@ def test_compare_synthetic_tables(tmp_path, capsys):
     tex = stem.with_suffix(".tex").read_text()
     assert tex.startswith(r"\begin{tabular}") and r"\pm" in tex and r"\textbf" in tex
     assert "| wave |" in stem.with_suffix(".md").read_text()
+
+
+def test_a_method_that_cannot_run_is_left_out_with_its_reason(tmp_path, monkeypatch):
+    import moveint.evaluation.compare as cmp
+    from moveint.errors import ConfigError
+
+    real = cmp.reproduce
+
+    def refuse_mild(dataset, *a, method="moveint", **k):
+        if method == "mild":
+            raise ConfigError("MILD has no wiring for 'synthetic' (test)")
+        return real(dataset, *a, method=method, **k)
+
+    monkeypatch.setattr(cmp, "reproduce", refuse_mild)
+    c = cmp.compare("synthetic", ["mild", "moveint"], [0], tmp_path, epochs=2, log=lambda *_: None)
+    assert list(c.rows) == ["moveint"]
+    assert c.notes["mild"] == "not compared: MILD has no wiring for 'synthetic' (test)"
+    text = cmp.format_text(c)
+    assert "MILD" not in text.splitlines()[1] and "note (mild): not compared" in text
+    cmp.save(c, tmp_path / "t")  # every format copes with the missing column
+    with pytest.raises(ConfigError, match="no wiring"):
+        cmp.compare("synthetic", ["mild"], [0], tmp_path, epochs=2, log=lambda *_: None)

@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from moveint.datasets import info as dataset_info
+from moveint.errors import MoveintError
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, reproduce
 
@@ -39,18 +40,30 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
             root: str | os.PathLike = "runs", epochs: int = 400,
             data_dir: str | os.PathLike | None = None, jobs: int = 1,
             log=print) -> Comparison:  # noqa: ANN001
-    """Train what is missing (re-using finished runs), evaluate every seed, summarise."""
+    """Train what is missing (re-using finished runs), evaluate every seed, summarise.
+
+    A method that cannot run on this dataset (a ``MoveintError``: wiring, data, checkpoint) is
+    left out of the table with its reason as a note; the other methods are still compared.
+    """
     methods = list(methods or DEFAULT_METHODS)
     seeds = list(seeds if seeds is not None else [0, 1, 2])
     rows, notes, unit = {}, {}, dataset_info(dataset).error_unit
+    failed: list[MoveintError] = []
     for m in methods:
         log(f"[{m}]")
-        results, summary = reproduce(dataset, seeds, root, epochs, data_dir, jobs, method=m,
-                                     log=log)
+        try:
+            results, summary = reproduce(dataset, seeds, root, epochs, data_dir, jobs, method=m,
+                                         log=log)
+        except MoveintError as exc:
+            log(f"[{m}] not compared: {exc}")
+            notes[m], failed = f"not compared: {exc}", [*failed, exc]
+            continue
         rows[m] = summary
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
         if dev:
             notes[m] = "; ".join(sorted(dev))
+    if not rows:
+        raise failed[0]
     return Comparison(dataset_info(dataset).name, unit, seeds, rows, notes)
 
 
