@@ -125,9 +125,9 @@ def _reproduce(args: argparse.Namespace) -> None:
 
     epochs = args.epochs if args.epochs is not None else (100 if args.dataset == "synthetic"
                                                           else 400)
-    from moveint.datasets import info
+    from moveint.datasets import name_of
 
-    name = info(args.dataset).name  # own demonstrations: the name in the file, not its path
+    name = name_of(args.dataset)  # own demonstrations: the name in the file, not its path
     print(f"reproduce {name}: seeds {args.seeds}, {epochs} epochs, runs in "
           f"{Path(args.out) / name}")
     results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,

@@ -2,7 +2,7 @@
 retargeting, download."""
 
 from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory, split_validation
-from moveint.datasets.demos import read_demos, save_demos
+from moveint.datasets.demos import save_demos
 from moveint.datasets.registry import (
     data_record,
     dataset_source,
@@ -11,10 +11,11 @@ from moveint.datasets.registry import (
     is_present,
     load,
     load_for_run,
+    name_of,
     names,
     search_dirs,
 )
 
 __all__ = ["DatasetInfo", "InteractionDataset", "Trajectory", "data_record", "dataset_source",
-           "info", "info_for_run", "is_present", "load", "load_for_run", "names", "read_demos",
+           "info", "info_for_run", "is_present", "load", "load_for_run", "name_of", "names",
            "save_demos", "search_dirs", "split_validation"]

@@ -33,7 +33,6 @@ import numpy as np
 
 from moveint.datasets.base import DatasetInfo, Trajectory
 from moveint.datasets.formats import check_trajectory
-from moveint.datasets.safe_npz import load_npz
 from moveint.datasets.transforms import with_velocity
 from moveint.datasets.windowing import WINDOW
 from moveint.errors import DataError
@@ -171,32 +170,33 @@ def _entry(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
     return arrays[key]
 
 
-def read_demos(path: str | os.PathLike, split: str) -> tuple[DatasetInfo, list[Trajectory]]:
-    """The ``DatasetInfo`` and the trajectories (features built) of one split of a demos file."""
-    path = Path(path)
-    if not path.is_file():
-        raise DataError(f"{path}: no such file (own demonstrations are written with "
-                        "moveint.datasets.save_demos)")
-    if split not in SPLITS:
-        raise DataError(f"unknown split '{split}' for '{path}'; use one of {SPLITS}")
-    arrays = load_npz(path)
+def parse_info(arrays: dict[str, np.ndarray], path: Path) -> DatasetInfo:
+    """The ``DatasetInfo`` of a demos file's arrays (its ``__meta__``; no trajectory is built)."""
     if "__meta__" not in arrays:
         raise DataError(f"{path}: not a moveint demonstrations file (no '__meta__' entry); "
                         "registered datasets are passed by name (`moveint data list`)")
     meta = json.loads(str(arrays["__meta__"]))
     _check_meta(meta, str(path))
-    info = _info(meta, path)
-    n_h, n_r = _raw_columns(meta)
+    return _info(meta, path)
+
+
+def trajectories(arrays: dict[str, np.ndarray], info: DatasetInfo, split: str, path: Path
+                 ) -> list[Trajectory]:
+    """One split of a demos file's arrays, checked, with the features built."""
+    if split not in SPLITS:
+        raise DataError(f"unknown split '{split}' for '{path}'; use one of {SPLITS}")
+    n_h = len(info.human_layout) // 2  # the stored human arrays are the positions only
+    n_r = len(info.robot_layout) // (2 if info.robot_is_cartesian else 1)
     out = []
     for i, a in enumerate(np.asarray(_entry(arrays, f"{split}/actions", path)).ravel()):
         where = f"{path}[{split}/{i}]"
         h, r = _check_pair(_entry(arrays, f"{split}/{i}/human", path),
                            _entry(arrays, f"{split}/{i}/robot", path), n_h, n_r, info.window, where)
-        robot = with_velocity(r) if info.robot_is_cartesian else r
+        robot = with_velocity(r) if info.robot_is_cartesian else r.copy()  # r may be the cached array
         out.append(Trajectory(human=with_velocity(h), robot=robot,
                               action=_action_id(int(a), list(info.action_names), where), index=i,
                               raw=np.concatenate([h, r], axis=1)))
-    return info, out
+    return out
 
 
 def info_to_dict(info: DatasetInfo) -> dict:

@@ -147,8 +147,13 @@ def get_spec(name: str) -> DatasetSpec:
 def info(name: str) -> DatasetInfo:
     """The ``DatasetInfo`` of a registered dataset, or of an own-demonstrations ``.npz`` path."""
     if demos.is_demos_path(name):
-        return demos.read_demos(name, "train")[0]
+        return demos.parse_info(*_demos_file(name))
     return get_spec(name).info
+
+
+def name_of(source: str) -> str:
+    """The dataset name behind ``source``: a registered name, or the name inside a demos file."""
+    return info(source).name if demos.is_demos_path(source) else source
 
 
 def data_record(info_: DatasetInfo) -> dict:
@@ -185,9 +190,10 @@ def load_for_run(config: dict, split: str, data_dir: str | os.PathLike | None = 
     from (a registered name or an own-demonstrations path) but must be the same dataset."""
     trained = config["dataset"]
     source = dataset or dataset_source(config)
-    if not demos.is_demos_path(source) and source != trained:  # refuse before reading any file
-        raise _other_dataset(run, trained, source)
-    if demos.is_demos_path(source) and not Path(source).is_file():
+    if not demos.is_demos_path(source):
+        if source != trained:  # refuse before reading any file
+            raise _other_dataset(run, trained, source)
+    elif not Path(source).is_file():
         raise DataError(f"{run} was trained on your own demonstrations '{trained}' from "
                         f"{source}; that file is not there. Pass --dataset PATH.npz (the same "
                         "demonstrations file, moved).")
@@ -247,6 +253,15 @@ def _read_file(path: str, mtime: float) -> dict[str, np.ndarray]:
     return load_npz(path)
 
 
+def _demos_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], Path]:
+    """A demos file's arrays, through the same cache as the upstream files."""
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"{path}: no such file (own demonstrations are written with "
+                        "moveint.datasets.save_demos)")
+    return _read_file(str(path), path.stat().st_mtime), path
+
+
 @functools.lru_cache(maxsize=4)
 def _synthetic_arrays(seed: int) -> dict[str, np.ndarray]:
     from moveint.datasets import synthetic
@@ -264,8 +279,9 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
     ``name`` may also be the path of an own-demonstrations ``.npz`` (``save_demos``).
     """
     if demos.is_demos_path(name):
-        info_, trajectories = demos.read_demos(name, split)
-        return InteractionDataset(info_, split, trajectories)
+        arrays, path = _demos_file(name)
+        info_ = demos.parse_info(arrays, path)
+        return InteractionDataset(info_, split, demos.trajectories(arrays, info_, split, path))
     spec = get_spec(name)
     if split not in SPLITS:
         raise DataError(f"unknown split '{split}' for '{name}'; use one of {SPLITS} (the "

@@ -47,8 +47,9 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     """
     methods = list(methods or DEFAULT_METHODS)
     seeds = list(seeds if seeds is not None else [0, 1, 2])
-    rows, notes, unit = {}, {}, dataset_info(dataset).error_unit
-    failed: list[MoveintError] = []
+    info = dataset_info(dataset)
+    rows, notes = {}, {}
+    first_error: MoveintError | None = None
     for m in methods:
         log(f"[{m}]")
         try:
@@ -56,15 +57,15 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
                                          log=log)
         except MoveintError as exc:
             log(f"[{m}] not compared: {exc}")
-            notes[m], failed = f"not compared: {exc}", [*failed, exc]
+            notes[m], first_error = f"not compared: {exc}", first_error or exc
             continue
         rows[m] = summary
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
         if dev:
             notes[m] = "; ".join(sorted(dev))
     if not rows:
-        raise failed[0]
-    return Comparison(dataset_info(dataset).name, unit, seeds, rows, notes)
+        raise first_error
+    return Comparison(info.name, info.error_unit, seeds, rows, notes)
 
 
 def _cell(r: SeedSummary) -> str:

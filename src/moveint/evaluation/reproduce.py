@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from moveint.datasets import demos, registry
+from moveint.datasets import name_of
 from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
@@ -30,9 +30,7 @@ class SeedSummary:
 
 
 def run_dir_for(root: Path, dataset: str, seed: int, method: str = "moveint") -> Path:
-    # own demonstrations (a .npz path) get a folder named after the dataset, not the path
-    name = registry.info(dataset).name if demos.is_demos_path(dataset) else dataset
-    return root / name / f"{method}-seed{seed}"
+    return root / name_of(dataset) / f"{method}-seed{seed}"  # a demos file: its name, not its path
 
 
 def _is_finished(run: Path) -> bool:

@@ -46,8 +46,8 @@ import torch
 
 import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
-from moveint.datasets.demos import is_demos_path
 from moveint.datasets.registry import info as dataset_info
+from moveint.datasets.registry import name_of as dataset_name_of
 from moveint.datasets.registry import names as dataset_names
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, ConfigError
@@ -285,7 +285,7 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
 def _human_model(hhi_run: Path, hhi_dataset: str, seed: int, epochs: int
                  ) -> tuple[dict[str, Any], dict[str, torch.Tensor], list[HMM], dict[str, Any]]:
     cfg = ck.load_json(hhi_run / ck.CONFIG)
-    name = dataset_info(hhi_dataset).name if is_demos_path(hhi_dataset) else hhi_dataset
+    name = dataset_name_of(hhi_dataset)
     if cfg.get("method") != "mild" or cfg.get("stage") != "hhi" or cfg["dataset"] != name:
         raise CheckpointError(f"{hhi_run} is not a MILD HHI-stage run on '{hhi_dataset}'")
     got = (cfg["train"].get("seed"), cfg["train"].get("epochs"))
