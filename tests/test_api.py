@@ -29,3 +29,20 @@ def test_top_level_train_and_evaluate(tmp_path):
 def test_unknown_top_level_name():
     with pytest.raises(AttributeError, match="no attribute 'trian'"):
         moveint.trian  # noqa: B018
+
+
+def test_python_dash_m_runs_the_cli():
+    out = subprocess.run([sys.executable, "-m", "moveint", "data", "list"], check=True,
+                         capture_output=True, text=True).stdout
+    assert out.startswith("name") and "nuisi-pepper" in out
+
+
+def test_cli_output_into_a_closed_pipe_is_not_an_error():
+    # `moveint data list | head -1`: the reader exits early; no BrokenPipeError traceback.
+    # The read end is closed before the CLI has started, so its first write hits a closed pipe.
+    proc = subprocess.Popen([sys.executable, "-m", "moveint", "data", "list"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait() == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err

@@ -290,6 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         print("moveint: interrupted; a training run resumes with `moveint train --resume RUN_DIR`",
               file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into e.g. `head`, which closed early: not an error
+        sys.stdout = None  # no flush at exit into the closed pipe
+        return 0
     return 0
 
 
