@@ -187,6 +187,12 @@ def test_buetepage_hhi_and_pepper_format(tmp_path):
     np.testing.assert_allclose(t.human, with_velocity(pos[:, :9]))
     np.testing.assert_allclose(t.robot, with_velocity(pos[:, 9:]))
     assert hhi.info.sample_rate == 20.0 and hhi.samples(0)[1].shape[1] == 90
+    # raw keeps the 100 Hz recording: `moveint play` streams it and resamples online
+    np.testing.assert_array_equal(t.raw, train[30])
+    from moveint.runtime.play import recorded_frames
+
+    frames, opts = recorded_frames(t, hhi.info)
+    assert frames.shape == (len(train[30]), 9) and opts["input_rate"] == 100.0
     pep = mds.load("buetepage-pepper", "test", tmp_path)
     assert [r["trajectories"] for r in pep.per_action().values()] == [7, 8, 14, 10]
     pos = resample(test[0], 0.2)
@@ -254,3 +260,68 @@ def test_cli_data_info_shows_protocol_counts(data_dir, capsys):
     out = capsys.readouterr().out
     assert "[train] 32 trajectories, 2992 windows" in out
     assert "[test] 9 trajectories, 929 windows" in out
+
+
+def _onehot_labels(trajs, actions):
+    out = np.empty(len(trajs), object)
+    for i, (t, a) in enumerate(zip(trajs, actions, strict=True)):
+        lab = np.eye(5)[np.full(len(t), a)]
+        lab[:3] = np.eye(5)[4]  # a few "not active" frames, as upstream
+        out[i] = lab
+    return out
+
+
+def test_buetepage_actions_from_labels_or_ranges(tmp_path):
+    """Published size: the index ranges (a reordered file is flagged); other sizes: own labels."""
+    ends_tr, ends_te = formats.RANGES["buetepage"]["train"], formats.RANGES["buetepage"]["test"]
+    ranged = np.searchsorted(ends_te, np.arange(ends_te[-1]), side="right")
+    train = [_walk(60, seed=i) for i in range(ends_tr[-1])]
+    test = [_walk(60, seed=500 + i) for i in range(ends_te[-1])]
+    tr_lab = _onehot_labels(train, np.searchsorted(ends_tr, np.arange(len(train)), side="right"))
+    (tmp_path / "buetepage").mkdir()
+    _nuisi_like_file(tmp_path / "buetepage", train, test,
+                     labels={"train_labels": tr_lab,
+                             "test_labels": _onehot_labels(test, ranged[::-1])})
+    with pytest.warns(UserWarning, match=r"labels of \d+ of 39 trajectories disagree"):
+        ds = mds.load("buetepage-hhi", "test", tmp_path)
+    np.testing.assert_array_equal(ds.actions, ranged)
+    # a subset (not the published size) takes the file's labels: one-hot per frame or one id
+    # per trajectory
+    for labels in (_onehot_labels(test[:6], [3, 0, 0, 2, 1, 3]), np.array([3., 0, 0, 2, 1, 3])):
+        _nuisi_like_file(tmp_path / "buetepage", train, test[:6],
+                         labels={"train_labels": tr_lab, "test_labels": labels})
+        np.testing.assert_array_equal(mds.load("buetepage-hhi", "test", tmp_path).actions,
+                                      [3, 0, 0, 2, 1, 3])
+    _nuisi_like_file(tmp_path / "buetepage", train, test[:6],
+                     labels={"train_labels": tr_lab, "test_labels": np.array([0.5] * 6)})
+    with pytest.raises(DataError, match="found 6, and no usable labels"):
+        mds.load("buetepage-hhi", "test", tmp_path)
+
+
+def test_equal_length_trajectories_saved_as_one_object_array(tmp_path):
+    """np.array(list_of_equal_arrays, dtype=object) gives an (N, T, D) object array upstream."""
+    train = [_walk(30, seed=i) for i in range(3)]
+    test = [_walk(30, seed=9)]
+    (tmp_path / "nuisi").mkdir()
+    np.savez_compressed(tmp_path / "nuisi" / "traj_data.npz",
+                        train_data=np.array(train, dtype=object), train_labels=np.zeros(3),
+                        test_data=np.array(test, dtype=object), test_labels=np.zeros(1))
+    ds = mds.load("nuisi-hhi", "train", tmp_path)
+    assert len(ds) == 3
+    np.testing.assert_allclose(ds[2].human[:, :9], train[2][:, :9])
+
+
+def test_short_recording_at_100hz_names_the_frames_it_needs(tmp_path):
+    """40 frames at 100 Hz are 8 at 20 Hz: the advice counts recorded frames (50), not 10."""
+    ends_tr, ends_te = formats.RANGES["buetepage"]["train"], formats.RANGES["buetepage"]["test"]
+    train = [_walk(60, seed=i) for i in range(ends_tr[-1])]
+    train[5] = _walk(40)
+    test = [_walk(60, seed=500 + i) for i in range(ends_te[-1])]
+    labels = {"train_labels": _onehot_labels(train, np.searchsorted(ends_tr, np.arange(149), "right")),
+              "test_labels": _onehot_labels(test, np.searchsorted(ends_te, np.arange(39), "right"))}
+    (tmp_path / "buetepage").mkdir()
+    _nuisi_like_file(tmp_path / "buetepage", train, test, labels=labels)
+    with pytest.raises(DataError, match=r"\[5\]: 40 frames \(8 after resampling\), shorter than "
+                                        r"two windows .* record at least 50 frames"):
+        mds.load("buetepage-hhi", "train", tmp_path)
+    assert formats.min_frames(5, 0.2) == 50 and formats.min_frames(5) == 10

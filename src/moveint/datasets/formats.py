@@ -7,6 +7,7 @@ the trajectory and the frame.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -29,20 +30,57 @@ HANDOVER_JOINTS = ("Hip", "Ab", "Chest", "Neck", "Head", "LShoulder", "LUArm", "
 HANDOVER_USED = ("LUArm", "LFArm", "LHand", "RUArm", "RFArm", "RHand")
 
 
-def _actions_from_ranges(ends: tuple[int, ...], n: int, where: str,
-                         onehot: list[np.ndarray] | None = None) -> np.ndarray:
-    """Action id per trajectory from the published index ranges (trajectories sorted by action).
+def _labelled_actions(labels: np.ndarray | None, n: int, n_actions: int) -> np.ndarray | None:
+    """Action id per trajectory from a file's own labels, or None where they cannot say.
 
-    When the count differs from the published one (e.g. a newer upstream file) and per-frame
-    one-hot labels ``(T, A + 1)`` are available, the most frequent labelled action is used.
+    Accepts one id per trajectory (``(n,)`` numbers, as NuiSI stores them) or per-frame one-hot
+    arrays ``(T_i, A + 1)`` (Bütepage; the last column is "not active"), where the most
+    frequent labelled action counts.
     """
+    if labels is None or len(labels) != n:
+        return None
+    if labels.dtype != object and labels.ndim == 1 and labels.dtype.kind in "biuf":
+        ids = labels.astype(np.float64)
+        ok = np.isfinite(ids).all() and (ids == np.round(ids)).all()
+        ids = ids.astype(int) if ok else ids
+        return ids if ok and ((0 <= ids) & (ids < n_actions)).all() else None
+    out = []
+    for o in labels:
+        try:
+            o = np.asarray(o).astype(np.float64)
+        except (TypeError, ValueError):
+            return None
+        if o.ndim != 2 or o.shape[1] < n_actions:
+            return None
+        counts = o[:, :n_actions].sum(0)
+        if not np.isfinite(counts).all() or counts.max() <= 0:
+            return None
+        out.append(int(np.argmax(counts)))
+    return np.array(out)
+
+
+def _actions(ends: tuple[int, ...], n: int, where: str,
+             labels: np.ndarray | None = None) -> np.ndarray:
+    """Action id per trajectory: the published index ranges (PROTOCOL.md §1: trajectories sorted
+    by action) for a file of the published size, else the file's own labels.
+
+    The protocol does not use the labels of a published-size file; if they disagree with the
+    ranges, the file may have been reordered, and a warning says so.
+    """
+    own = _labelled_actions(labels, n, len(ends))
     if n == ends[-1]:
-        return np.searchsorted(np.asarray(ends), np.arange(n), side="right")
-    if onehot is not None and len(onehot) == n:
-        return np.array([int(np.argmax(np.asarray(o, float)[:, : len(ends)].sum(0)))
-                         for o in onehot])
-    raise DataError(f"{where}: expected {ends[-1]} trajectories (PROTOCOL.md §1), found {n}; "
-                    "is this the right file for this dataset?")
+        ranged = np.searchsorted(np.asarray(ends), np.arange(n), side="right")
+        if own is not None and (own != ranged).any():
+            warnings.warn(f"{where}: the file's labels of {int((own != ranged).sum())} of {n} "
+                          "trajectories disagree with the published action order "
+                          "(PROTOCOL.md §1), which is used. If the file was reordered or "
+                          "re-preprocessed, restore the upstream order.", stacklevel=3)
+        return ranged
+    if own is not None:
+        return own
+    raise DataError(f"{where}: expected {ends[-1]} trajectories (PROTOCOL.md §1), found {n}, "
+                    "and no usable labels (one action id per trajectory, or per-frame one-hot "
+                    "arrays) to tell their actions; is this the right file for this dataset?")
 
 
 def _key(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
@@ -52,10 +90,29 @@ def _key(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
     return arrays[key]
 
 
+def min_frames(w: int = WINDOW, factor: float | None = None) -> int:
+    """Fewest recorded frames that still give one sample: ``2w`` after resampling by ``factor``
+    (``floor(factor T) >= 2w``), e.g. 50 frames of a 100 Hz recording resampled to 20 Hz."""
+    if factor is None:
+        return 2 * w
+    t = int(np.ceil(2 * w / factor))
+    while int(np.floor(factor * (t - 1))) >= 2 * w:  # float rounding of 2w / factor
+        t -= 1
+    while int(np.floor(factor * t)) < 2 * w:
+        t += 1
+    return t
+
+
 def check_trajectory(x: np.ndarray, where: str, columns: int | tuple[int, ...],
-                     w: int = WINDOW) -> np.ndarray:
-    """Validate one raw trajectory: numeric, expected trailing shape, finite, >= 2w frames."""
-    x = np.asarray(x)
+                     w: int = WINDOW, factor: float | None = None) -> np.ndarray:
+    """Validate one raw trajectory: numeric, expected trailing shape, finite, long enough for
+    one sample (``2w`` frames, counted after resampling by ``factor`` when given)."""
+    try:
+        x = np.asarray(x)
+        if x.dtype == object:  # equal-length trajectories saved as one (N, T, D) object array
+            x = x.astype(np.float64)
+    except (TypeError, ValueError) as exc:  # ragged rows, strings, None
+        raise DataError(f"{where}: not a numeric (T, ...) array ({exc})") from None
     if x.dtype.kind not in "biuf":
         raise DataError(f"{where}: dtype {x.dtype} is not numeric")
     x = x.astype(np.float64, copy=False)
@@ -69,10 +126,12 @@ def check_trajectory(x: np.ndarray, where: str, columns: int | tuple[int, ...],
         raise DataError(f"{where}: non-finite value ({x.reshape(len(x), -1)[frame, col]}) at "
                         f"frame {frame}, column {col} ({int(bad.any(1).sum())} bad frames); "
                         "interpolate or drop those frames before training")
-    if len(x) < 2 * w:
-        raise DataError(f"{where}: {len(x)} frames, shorter than two windows (2 x {w}); "
-                        f"it gives no (input, target) sample; remove it or record at least "
-                        f"{2 * w} frames")
+    need = min_frames(w, factor)
+    if len(x) < need:
+        after = "" if factor is None else f" ({int(np.floor(factor * len(x)))} after resampling)"
+        raise DataError(f"{where}: {len(x)} frames{after}, shorter than two windows "
+                        f"(2 x {w}); it gives no (input, target) sample; remove it or record "
+                        f"at least {need} frames")
     return x
 
 
@@ -96,17 +155,15 @@ def nuisi_like(path: Path, arrays: dict[str, np.ndarray], split: str,
             raise DataError(f"{path}: {len(trajs)} trajectories but {len(labels)} labels")
         actions = labels.astype(int)
     else:
-        labels = arrays.get(f"{split}_labels")
-        onehot = list(labels) if labels is not None and labels.dtype == object else None
-        actions = _actions_from_ranges(ranges, len(trajs), f"{path}[{split}_data]", onehot)
+        actions = _actions(ranges, len(trajs), f"{path}[{split}_data]",
+                           arrays.get(f"{split}_labels"))
     out = []
     for i, (x, a) in enumerate(zip(trajs, actions, strict=True)):
-        x = check_trajectory(x, f"{path}[{split}_data][{i}]", columns)
-        if rate_factor is not None:
-            x = resample(x, rate_factor)
-            check_trajectory(x, f"{path}[{split}_data][{i}] after resampling", columns)
+        rec = check_trajectory(x, f"{path}[{split}_data][{i}]", columns, factor=rate_factor)
+        x = rec if rate_factor is None else resample(rec, rate_factor)
+        # raw: the recording at its own rate (what `moveint play --feed source` streams)
         out.append(Trajectory(human=with_velocity(x[:, :9]), robot=robot(x[:, 9:18]),
-                              action=int(a), index=i, raw=x))
+                              action=int(a), index=i, raw=rec))
     return out
 
 
@@ -123,13 +180,12 @@ def partner_pepper(p2: np.ndarray) -> np.ndarray:
 def buetepage_yumi(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
     """HRI-Yumi: human velocity at 100 Hz, then [pos, vel] and the 7 angles resampled together."""
     trajs = _split_list(arrays, split, path)
-    actions = _actions_from_ranges(RANGES["buetepage_hr"][split], len(trajs),
-                                   f"{path}[{split}_data]")
+    actions = _actions(RANGES["buetepage_hr"][split], len(trajs), f"{path}[{split}_data]",
+                       arrays.get(f"{split}_labels"))
     out = []
     for i, (x, a) in enumerate(zip(trajs, actions, strict=True)):
-        x = check_trajectory(x, f"{path}[{split}_data][{i}]", 16)
+        x = check_trajectory(x, f"{path}[{split}_data][{i}]", 16, factor=0.2)
         both = resample(np.concatenate([with_velocity(x[:, :9]), x[:, 9:16]], axis=1), 0.2)
-        check_trajectory(both, f"{path}[{split}_data][{i}] after resampling to 20 Hz", 25)
         out.append(Trajectory(human=both[:, :18], robot=both[:, 18:], action=int(a), index=i,
                               raw=x))
     return out
@@ -147,7 +203,7 @@ def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Tra
     if missing:
         raise DataError(f"{path}[joints]: missing {missing}; found {list(names)}")
     cols = [names.index(j) for j in HANDOVER_USED]
-    actions = _actions_from_ranges(RANGES["alap"][split], data.shape[1], f"{path}[{split}_data]")
+    actions = _actions(RANGES["alap"][split], data.shape[1], f"{path}[{split}_data]")
     out = []
     for i in range(data.shape[1]):
         where = f"{path}[{split}_data][:, {i}]"
@@ -157,7 +213,10 @@ def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Tra
             raise DataError(f"{where}: giver has {len(giver)} frames, receiver {len(receiver)}")
         g = giver[::4, cols].reshape(-1, 18)
         r = receiver[::4, cols].reshape(-1, 18)
-        check_trajectory(g, where + " after downsampling to 30 Hz", 18)
+        if len(g) < 2 * WINDOW:  # every 4th frame: ceil(T / 4) >= 2w
+            raise DataError(f"{where}: {len(giver)} frames ({len(g)} at 30 Hz), shorter than "
+                            f"two windows (2 x {WINDOW}); it gives no (input, target) sample; "
+                            f"remove it or record at least {4 * (2 * WINDOW - 1) + 1} frames")
         out.append(Trajectory(human=with_velocity(r), robot=with_velocity(g),
                               action=int(actions[i]), index=i))
     return out

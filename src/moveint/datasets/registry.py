@@ -249,8 +249,14 @@ def _missing(name: str, data_dir: str | os.PathLike | None) -> DataNotFoundError
 
 
 @functools.lru_cache(maxsize=16)
-def _read_file(path: str, mtime: float) -> dict[str, np.ndarray]:
+def _read_cached(path: str, stamp: tuple[int, int]) -> dict[str, np.ndarray]:
     return load_npz(path)
+
+
+def _read_file(path: Path) -> dict[str, np.ndarray]:
+    """The file's arrays, read once while it is unchanged (same modification time and size)."""
+    st = path.stat()
+    return _read_cached(str(path), (st.st_mtime_ns, st.st_size))
 
 
 def _demos_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], Path]:
@@ -259,7 +265,7 @@ def _demos_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], Path]:
     if not path.is_file():
         raise DataError(f"{path}: no such file (own demonstrations are written with "
                         "moveint.datasets.save_demos)")
-    return _read_file(str(path), path.stat().st_mtime), path
+    return _read_file(path), path
 
 
 @functools.lru_cache(maxsize=4)
@@ -292,7 +298,7 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
         found = find_file(name, data_dir)
         if found is None:
             raise _missing(name, data_dir)
-        path, arrays = found, _read_file(str(found), found.stat().st_mtime)
+        path, arrays = found, _read_file(found)
     trajectories = spec.reader(path, arrays, split)
     if not trajectories:
         raise DataError(f"{path}: split '{split}' holds no trajectory")
