@@ -88,3 +88,18 @@ def test_corrupt_archive_names_file(tmp_path):
     path.write_bytes(b"not a zip")
     with pytest.raises(Exception, match="broken.npz"):
         load_npz(path)
+
+
+@pytest.mark.parametrize("where", [0.3, 0.6])
+def test_damaged_member_of_a_valid_archive_names_file_and_array(tmp_path, where):
+    """Bytes zeroed inside a compressed plain array: a DataError, not a zlib/zip traceback."""
+    from moveint.errors import DataError
+
+    path = tmp_path / "demos.npz"
+    np.savez_compressed(path, human=np.random.default_rng(0).normal(size=(400, 50)))
+    raw = bytearray(path.read_bytes())
+    at = int(len(raw) * where)
+    raw[at:at + 40] = bytes(40)
+    path.write_bytes(bytes(raw))
+    with pytest.raises(DataError, match=r"demos\.npz\[human\]: damaged array"):
+        load_npz(path)

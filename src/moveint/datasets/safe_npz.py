@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import pickle
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -116,6 +117,13 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
     with archive:
         for member in archive.namelist():
             key = member[:-4] if member.endswith(".npy") else member
-            with archive.open(member) as fp:
-                out[key] = _read_npy(fp, f"{path}[{key}]")  # type: ignore[arg-type]
+            try:
+                with archive.open(member) as fp:
+                    out[key] = _read_npy(fp, f"{path}[{key}]")  # type: ignore[arg-type]
+            except DataError:  # also UnsafeFileError: already names the file and the array
+                raise
+            except (zlib.error, zipfile.BadZipFile, EOFError, ValueError, OSError) as exc:
+                # a damaged member (bad CRC, broken deflate stream, bad .npy header)
+                raise DataError(f"{path}[{key}]: damaged array in the archive ({exc}); "
+                                "re-download or re-write the file.") from exc
     return out
