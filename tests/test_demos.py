@@ -101,6 +101,59 @@ def test_bad_metadata_is_refused(tmp_path):
         save_demos(tmp_path / "d.npz", "x", demos, demos, robot_kind="angles", **kw)
 
 
+def test_misused_arguments_are_refused_with_the_fix(tmp_path):
+    rng = np.random.default_rng(0)
+    demos = [_demo(0, rng), _demo(1, rng)]
+    kw = dict(action_names=["wave", "push"], human_joints=JOINTS, robot_joints=ROBOT,
+              sample_rate=30)
+    d = tmp_path / "d.npz"
+    cases = [
+        (dict(kw, action_names="wave"), demos, r"'action_names' must be a list of names, not 'wave'"),
+        (dict(kw, human_joints="wrist"), demos, r"'human_joints' must be a list"),
+        (dict(kw, action_names=["wave", "wave"]), demos, r"names \['wave'\] more than once"),
+        (dict(kw, window=0), demos, r"window must be a whole number of frames >= 1, not 0"),
+        (kw, [(*demos[0][:2], 1.7)], r"action 1.7 is neither one of \['wave', 'push'\] nor a whole"),
+        (kw, [demos[0][:2]], r"train demonstration 0: expected a \(human, robot, action\) triple"),
+        (kw, [([[0.0] * 9] * 30 + [[0.0] * 8], demos[0][1][:31], "wave")],
+         r"train demonstration 0 \(human, x y z per joint\): not a numeric"),
+    ]
+    for args, train_demos, match in cases:
+        with pytest.raises(DataError, match=match):
+            save_demos(d, "x", train_demos, demos, **args)
+    with pytest.raises(DataError, match="must be a list of .* not one array of shape"):
+        save_demos(d, "x", np.zeros((2, 60, 9)), demos, **kw)
+    (tmp_path / "adir.npz").mkdir()
+    with pytest.raises(DataError, match="is a directory"):
+        save_demos(tmp_path / "adir.npz", "x", demos, demos, **kw)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir.npz"]  # nothing left behind
+    # accepted: a whole-number float or numpy id, an upper-case suffix
+    path = save_demos(tmp_path / "D.NPZ", "x", [(*demos[0][:2], np.int64(1)), (*demos[1][:2], 0.0)],
+                      demos, **kw)
+    assert list(load(str(path), "train").actions) == [1, 0]
+
+
+def test_cartesian_units_default_to_metres(tmp_path):
+    rng = np.random.default_rng(1)
+    demos = [(h, h[:, ::-1].copy(), "wave") for h, _, _ in (_demo(0, rng) for _ in range(2))]
+    path = save_demos(tmp_path / "c.npz", "hh", demos, demos[:1], action_names=["wave"],
+                      human_joints=JOINTS, robot_joints=JOINTS, sample_rate=20,
+                      robot_kind="cartesian")
+    info = load(str(path), "train").info
+    assert info.robot_units == "m" and "rad" not in info.error_unit
+
+
+def test_a_relative_path_is_stored_absolute(tmp_path, monkeypatch):
+    """Trained from one directory with a relative path, evaluated from another."""
+    (tmp_path / "work").mkdir()
+    _save(tmp_path / "work" / "d.npz", n_train=4)
+    monkeypatch.chdir(tmp_path / "work")
+    run = train("d.npz", tmp_path / "run", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    assert ck.load_json(run / ck.CONFIG)["data"]["file"] == str(tmp_path / "work" / "d.npz")
+    monkeypatch.chdir(tmp_path)
+    assert len(evaluate(run, save=False).scores) == 2
+
+
 def test_unreadable_files_name_the_problem(tmp_path):
     with pytest.raises(DataError, match="no such file"):
         load(str(tmp_path / "missing.npz"))

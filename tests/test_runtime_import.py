@@ -183,3 +183,35 @@ def test_real_data_stream_of_imported_model_matches_batch(tmp_path, data_dir):
     pol = ReactivePolicy.from_run(run, "auto")
     got = np.stack([r.window.reshape(-1) for r in pol.run(traj.human[:, :9]) if r.updated])
     np.testing.assert_allclose(got[: len(ref)], ref, atol=1e-5, rtol=0)
+
+
+def test_undeclared_hidden_sizes_and_moveint_weights(tmp_path):
+    """args.hidden_sizes = None means "not declared"; a moveint run's own weights are refused."""
+    ref = write_original(tmp_path / "c.pth", hidden_sizes=None)
+    run = import_checkpoint(tmp_path / "c.pth", None, tmp_path / "run")
+    model, _ = load_model(run)
+    x = torch.randn(20, 90) * 0.3
+    torch.testing.assert_close(model.predict(x)["robot"], ref.predict(x), atol=1e-5, rtol=1e-5)
+    # importing it again from the run's safetensors would turn the original activations on a
+    # model that may not have them: refused, pointing at the run
+    from moveint.training import checkpoint as ck
+
+    torch.save({"model": ck.load_weights(run / ck.BEST)}, tmp_path / "ours.pth")
+    with pytest.raises(CheckpointError, match="weights written by moveint"):
+        import_checkpoint(tmp_path / "ours.pth", "nuisi-pepper", tmp_path / "again")
+    with pytest.raises(CheckpointError, match=rf"moveint evaluate {tmp_path / 'run'}"):
+        import_checkpoint(run / ck.BEST, "nuisi-pepper", tmp_path / "again")
+    assert not (tmp_path / "again").exists()
+
+
+def test_import_for_own_demonstrations_runs_without_the_file(tmp_path):
+    """The imported run stores the demonstrations' description, as a trained run does."""
+    from test_demos import _save
+
+    demos = _save(tmp_path / "d.npz", n_train=4)  # 2 actions, 4 robot angles: 90 -> 20
+    write_original(tmp_path / "c.pth", dataset="Mine")
+    run = import_checkpoint(tmp_path / "c.pth", str(demos), tmp_path / "run")
+    demos.unlink()
+    pol = ReactivePolicy.from_run(run, "numpy", limits=None)
+    res = list(pol.run(np.random.default_rng(0).normal(0, 0.1, (12, 9))))
+    assert sum(r.updated for r in res) == 8

@@ -24,6 +24,7 @@ human-human rows.
 from __future__ import annotations
 
 import json
+import numbers
 import os
 from collections.abc import Sequence
 from dataclasses import asdict
@@ -46,7 +47,7 @@ Demo = tuple[np.ndarray, np.ndarray, int | str]  # (human (T, 3 Jh), robot (T, D
 
 def is_demos_path(name: str | os.PathLike) -> bool:
     """True for a path to a ``.npz`` file (as opposed to a registered dataset name)."""
-    return str(name).endswith(".npz")
+    return str(name).lower().endswith(".npz")
 
 
 def _points(agent: str, joints: Sequence[str]) -> tuple[str, ...]:
@@ -93,8 +94,20 @@ def _check_meta(meta: dict, where: str) -> None:
     if meta.get("robot_kind") not in ROBOT_KINDS:
         raise DataError(f"{where}: robot_kind {meta.get('robot_kind')!r}; use one of {ROBOT_KINDS}")
     for key in ("action_names", "human_joints", "robot_joints"):
-        if not meta.get(key):
+        value = meta.get(key)
+        if isinstance(value, str) or not isinstance(value, (list, tuple)):
+            raise DataError(f"{where}: '{key}' must be a list of names, not {value!r} (e.g. "
+                            f"{key}=[{value!r}] for a single one)")
+        if not value:
             raise DataError(f"{where}: '{key}' is empty")
+        if not all(isinstance(v, str) and v.strip() for v in value):
+            raise DataError(f"{where}: '{key}' must hold non-empty strings, got {value!r}")
+        if len(set(value)) != len(value):
+            dup = sorted({v for v in value if value.count(v) > 1})
+            raise DataError(f"{where}: '{key}' names {dup} more than once")
+    window = meta.get("window", WINDOW)
+    if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+        raise DataError(f"{where}: window must be a whole number of frames >= 1, not {window!r}")
     if not float(meta.get("sample_rate", 0)) > 0:
         raise DataError(f"{where}: sample_rate must be > 0 Hz, not {meta.get('sample_rate')}")
 
@@ -102,14 +115,15 @@ def _check_meta(meta: dict, where: str) -> None:
 def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: Sequence[Demo], *,
                action_names: Sequence[str], human_joints: Sequence[str],
                robot_joints: Sequence[str], sample_rate: float, robot_kind: str = "joints",
-               human_units: str = "m", robot_units: str = "rad", description: str = "",
+               human_units: str = "m", robot_units: str | None = None, description: str = "",
                window: int = WINDOW) -> Path:
     """Write demonstrations as a ``moveint-demos/1`` file; returns its path.
 
     Each demo is ``(human, robot, action)``: ``human`` (T, 3 len(human_joints)) the tracked x, y, z
     of each human joint in order; ``robot`` (T, len(robot_joints)) angles, or for
     ``robot_kind="cartesian"`` (T, 3 len(robot_joints)) points; ``action`` a name or an id.
-    Both agents are sampled together at ``sample_rate``. Every demo is checked here (numeric,
+    Both agents are sampled together at ``sample_rate``. ``robot_units`` defaults to "rad" for
+    joints and "m" for cartesian robots. Every demo is checked here (numeric,
     finite, the declared columns, equal lengths, at least two windows), so a bad recording is
     reported when it is saved, not in the middle of training. The test split is what
     ``moveint evaluate`` scores; training never reads it.
@@ -117,29 +131,49 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
     path = Path(path)
     if not is_demos_path(path):
         raise DataError(f"{path}: the file name must end in .npz")
+    if path.is_dir():
+        raise DataError(f"{path}: is a directory; give a file name ending in .npz")
+    if robot_units is None:
+        robot_units = "m" if robot_kind == "cartesian" else "rad"
     meta = {"format": FORMAT, "name": name, "description": description,
-            "action_names": list(action_names), "human_joints": list(human_joints),
-            "robot_joints": list(robot_joints), "robot_kind": robot_kind,
+            "action_names": _names(action_names), "human_joints": _names(human_joints),
+            "robot_joints": _names(robot_joints), "robot_kind": robot_kind,
             "sample_rate": float(sample_rate), "human_units": human_units,
-            "robot_units": robot_units, "window": int(window)}
+            "robot_units": robot_units,
+            "window": int(window) if isinstance(window, numbers.Integral) else window}
     _check_meta(meta, str(path))
     n_h, n_r = _raw_columns(meta)
     arrays: dict[str, np.ndarray] = {"__meta__": np.array(json.dumps(meta))}
     for split, split_demos in (("train", train), ("test", test)):
-        if not split_demos:
+        if isinstance(split_demos, np.ndarray) and split_demos.dtype != object:
+            raise DataError(f"{path}: {split} must be a list of (human, robot, action) "
+                            f"demonstrations, not one array of shape {split_demos.shape}")
+        if len(split_demos) == 0:
             raise DataError(f"{path}: the {split} split is empty; give at least one demonstration")
         actions = []
-        for i, (human, robot, action) in enumerate(split_demos):
+        for i, demo in enumerate(split_demos):
             where = f"{path}: {split} demonstration {i}"
+            if isinstance(demo, (str, bytes)) or len(demo) != 3:
+                raise DataError(f"{where}: expected a (human, robot, action) triple, got "
+                                f"{type(demo).__name__} of length {len(demo)}")
+            human, robot, action = demo
             h, r = _check_pair(human, robot, n_h, n_r, window, where)
             actions.append(_action_id(action, meta["action_names"], where))
             arrays[f"{split}/{i}/human"], arrays[f"{split}/{i}/robot"] = h, r
         arrays[f"{split}/actions"] = np.asarray(actions, dtype=np.int64)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")  # written whole, then renamed: never half a file
-    np.savez_compressed(tmp, **arrays)
-    os.replace(tmp, path)
+    try:
+        np.savez_compressed(tmp, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
+
+
+def _names(v: Sequence[str]) -> Sequence[str]:
+    """A list of the names; a bare string stays as it is, for _check_meta to refuse."""
+    return v if isinstance(v, str) else list(v)
 
 
 def _check_pair(human: np.ndarray, robot: np.ndarray, n_h: int, n_r: int, window: int,
@@ -157,7 +191,12 @@ def _action_id(action: int | str, names: list[str], where: str) -> int:
         if action not in names:
             raise DataError(f"{where}: action '{action}' is not one of {names}")
         return names.index(action)
-    a = int(action)
+    number = np.asarray(action)
+    if number.shape != () or number.dtype.kind not in "biuf" or number.dtype.kind == "b" \
+            or not np.isfinite(number) or number != np.round(number):
+        raise DataError(f"{where}: action {action!r} is neither one of {names} nor a whole "
+                        f"number 0..{len(names) - 1}")
+    a = int(number)
     if not 0 <= a < len(names):
         raise DataError(f"{where}: action id {a} outside 0..{len(names) - 1} ({names})")
     return a

@@ -261,7 +261,7 @@ def _read_file(path: Path) -> dict[str, np.ndarray]:
 
 def _demos_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], Path]:
     """A demos file's arrays, through the same cache as the upstream files."""
-    path = Path(path)
+    path = Path(path).absolute()  # runs store this path: valid from any working directory
     if not path.is_file():
         raise DataError(f"{path}: no such file (own demonstrations are written with "
                         "moveint.datasets.save_demos)")

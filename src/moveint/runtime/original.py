@@ -71,6 +71,14 @@ def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
     state = obj.get("model", obj if all(isinstance(v, torch.Tensor) for v in obj.values()) else None)
     if not isinstance(state, dict) or not state:
         raise CheckpointError(f"{path}: no 'model' state dict (keys: {sorted(obj)})")
+    if any(str(k).removeprefix("module.").startswith("robot_std.0.") for k in state):
+        # moveint's own layout (the original code names a bare Linear 'robot_std'): importing it
+        # would switch on the original activations and silently change every prediction
+        run = path.parent if (path.parent / ck.CONFIG).exists() else None
+        raise CheckpointError(
+            f"{path}: these are weights written by moveint, not an original-code checkpoint "
+            "(PROTOCOL.md §7). Use the run directory as it is"
+            + (f": `moveint evaluate {run}`" if run else "") + "; nothing to import.")
     out = {}
     for k, v in state.items():
         if not isinstance(v, torch.Tensor):
@@ -123,7 +131,8 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
             f"{path}: the checkpoint maps input {in_dim} -> target {out_dim}{hint}, but dataset "
             f"'{info.name}' has {_describe(info)}. Pass the dataset it was trained on "
             f"(--dataset; known: {', '.join(registry.names())}).")
-    declared = {"hidden_sizes": tuple(args["hidden_sizes"]) if "hidden_sizes" in args else None,
+    sizes = args.get("hidden_sizes")  # None or absent: not declared, taken from the weights
+    declared = {"hidden_sizes": tuple(sizes) if sizes is not None else None,
                 "latent_dim": args.get("latent_dim"), "num_components": args.get("num_components")}
     found = {"hidden_sizes": hidden, "latent_dim": latent, "num_components": n_comp}
     for k, v in declared.items():
@@ -200,7 +209,7 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
                               "--force to overwrite it")
     config = {
         "method": "moveint", "dataset": info.name, "dims": [cfg.input_dim, cfg.target_dim],
-        "model": cfg.to_dict(),
+        "model": cfg.to_dict(), "data": registry.data_record(info),
         "imported": {"file": str(path.resolve()), "sha256": file_sha256(path),
                      "epoch": _jsonable(obj.get("epoch")),
                      "args": {k: _jsonable(v) for k, v in args.items()}},
