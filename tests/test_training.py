@@ -169,3 +169,37 @@ def test_initialise_from_another_run_copies_matching_weights(tmp_path):
         assert torch.equal(v, w[k] if k in taken else before[k]), k
     with pytest.raises(CheckpointError, match="no human-encoder weights"):
         trainer.initialise_from(MoVEInt(MoVEIntConfig(45, 20)), src)
+
+
+def test_cli_unfinished_run_resume_flags_and_bad_settings(tmp_path, monkeypatch, capsys):
+    """A stopped run says so where it is used; --resume refuses flags that would change it."""
+    real = trainer.validation_error
+    calls = {"n": 0}
+
+    def dies_in_epoch_two(*a, **k):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(trainer, "validation_error", dies_in_epoch_two)
+    run = tmp_path / "cut"
+    assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "3",
+                 "--no-eval"]) == 130
+    monkeypatch.setattr(trainer, "validation_error", real)
+    capsys.readouterr()
+    assert main(["evaluate", str(run)]) == 0
+    err = capsys.readouterr().err
+    assert f"{run} stopped after epoch 1 of 3" in err and f"moveint train --resume {run}" in err
+    assert main(["train", "--resume", str(run), "--epochs", "5", "--no-eval"]) == 2
+    err = capsys.readouterr().err
+    assert "--epochs 5 (the run has 3)" in err and "--out" in err
+    assert ck.load_state(run / ck.STATE)["epoch"] == 0  # nothing trained
+    assert main(["train", "--resume", str(run), "--epochs", "3", "--no-eval"]) == 0  # same: fine
+    capsys.readouterr()
+    assert main(["evaluate", str(run)]) == 0
+    assert "stopped after" not in capsys.readouterr().err
+    assert main(["train", "--dataset", "synthetic", "--out", str(tmp_path / "z"),
+                 "--epochs", "0"]) == 2
+    assert "TrainConfig.epochs = 0: must be a whole number >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "z").exists()

@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from moveint.errors import MoveintError
+from moveint.errors import ConfigError, MoveintError
 
 
 def _data_list(args: argparse.Namespace) -> None:
@@ -76,16 +76,27 @@ DATASET_HELP = ("a registered dataset (`moveint data list`) or the path of an ow
                 "file (.npz written by moveint.datasets.save_demos)")
 
 
+# `moveint train` flags that set a TrainConfig field (None: not given on the command line)
+TRAIN_FLAGS = ("epochs", "seed", "lr", "patience", "device", "refit")
+
+
 def _train_config(args: argparse.Namespace):  # noqa: ANN202
     from moveint.training import TrainConfig
 
-    cfg = TrainConfig(epochs=args.epochs, seed=args.seed, device=args.device,
-                      refit=args.refit)
-    if args.patience is not None:
-        cfg.patience = args.patience
-    if args.lr is not None:
-        cfg.lr = args.lr
-    return cfg
+    return TrainConfig(**{k: getattr(args, k) for k in TRAIN_FLAGS if getattr(args, k) is not None})
+
+
+def _check_resume_flags(args: argparse.Namespace) -> None:
+    """--resume continues a run as it was configured; a flag asking otherwise is an error."""
+    from moveint.training import checkpoint as ck
+
+    saved = ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {})
+    clash = [f"--{k} {getattr(args, k)} (the run has {saved.get(k)})" for k in TRAIN_FLAGS
+             if getattr(args, k) is not None and getattr(args, k) != saved.get(k)]
+    if clash:
+        raise ConfigError(f"{args.resume}: --resume continues the run with its own settings; "
+                          f"{', '.join(clash)} would change it. Drop the flag(s), or train a new "
+                          "run with --out.")
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -93,6 +104,8 @@ def _train(args: argparse.Namespace) -> None:
     from moveint.training import train
 
     if args.resume:
+        if (Path(args.resume) / "config.json").is_file():
+            _check_resume_flags(args)
         run = train(args.dataset or _saved_dataset(args.resume), args.resume, resume=True,
                     data_dir=args.data_dir)
     else:
@@ -113,9 +126,12 @@ def _saved_dataset(run: str) -> str:
 
 def _evaluate(args: argparse.Namespace) -> None:
     from moveint.evaluation.evaluate import evaluate, format_table
+    from moveint.training.checkpoint import unfinished_note
 
     for run in args.run_dirs:
         result = evaluate(run, args.split, args.data_dir, dataset=args.dataset)
+        if (note := unfinished_note(run)) is not None:
+            print(note, file=sys.stderr)
         print(format_table(result))
         print(f"saved {Path(run) / ('eval_' + args.split)}.json / .csv")
 
@@ -203,13 +219,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--dataset", help=DATASET_HELP)
     tr.add_argument("--out", help="new run directory")
     tr.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
-    tr.add_argument("--epochs", type=int, default=400)
-    tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--lr", type=float, default=None)
+    tr.add_argument("--epochs", type=int, default=None, help="default 400 (PROTOCOL.md §5)")
+    tr.add_argument("--seed", type=int, default=None, help="default 0")
+    tr.add_argument("--lr", type=float, default=None, help="default 5e-4")
     tr.add_argument("--patience", type=int, default=None,
                     help="early stopping: epochs without validation improvement")
-    tr.add_argument("--device", default="cpu")
-    tr.add_argument("--refit", action="store_true",
+    tr.add_argument("--device", default=None, help="default cpu; cuda where a GPU exists")
+    tr.add_argument("--refit", action="store_true", default=None,
                     help="after selecting the epoch count on the validation split, retrain on all "
                          "training trajectories for that many epochs (twice the time)")
     tr.add_argument("--no-eval", action="store_true", help="skip the test evaluation at the end")

@@ -6,6 +6,7 @@ Wired into ``moveint.cli.build_parser`` with ``add_commands(sub, data_dir)``.
 from __future__ import annotations
 
 import argparse
+import sys
 
 from moveint.errors import CheckpointError
 
@@ -16,6 +17,14 @@ def _play(args: argparse.Namespace) -> None:
     report = play(args.run_dir, args.dataset, args.trajectory, args.split, args.data_dir,
                   args.backend, args.feed)
     print(report.format())
+    _warn_unfinished(args.run_dir)
+
+
+def _warn_unfinished(run_dir: str) -> None:
+    from moveint.training.checkpoint import unfinished_note
+
+    if (note := unfinished_note(run_dir)) is not None:
+        print(note, file=sys.stderr)
 
 
 def _import(args: argparse.Namespace) -> None:
@@ -42,6 +51,7 @@ def _export(args: argparse.Namespace) -> None:
           f"components, h_new){'' if args.no_check else '; onnxruntime matches PyTorch'}")
     print(f"use it: ReactivePolicy.from_run({str(args.run_dir)!r}, backend='onnx'"
           f"{'' if args.out is None else f', onnx_path={str(path)!r}'})")
+    _warn_unfinished(args.run_dir)
 
 
 def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.ArgumentParser

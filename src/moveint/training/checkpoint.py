@@ -117,3 +117,24 @@ def save_npz(path: Path, arrays: dict[str, Any]) -> None:
 def load_state(path: Path) -> dict[str, Any]:
     # weights_only: the resume state holds only tensors, numbers, strings, lists and dicts.
     return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def unfinished_note(run_dir: str | os.PathLike) -> str | None:
+    """A warning for a MoVEInt training run that stopped before its last epoch, else None.
+
+    Such a run is usable (its best epoch so far is saved) but is not the configured model.
+    Imported and baseline runs have no MoVEInt training state and give None.
+    """
+    run = Path(run_dir)
+    if not (run / STATE).is_file() or not (run / CONFIG).is_file():
+        return None
+    cfg = load_json(run / CONFIG)
+    if cfg.get("method", "moveint") != "moveint" or "train" not in cfg:
+        return None
+    state = load_state(run / STATE)
+    if state.get("finished"):
+        return None
+    total = cfg.get("refit", {}).get("epochs") or cfg["train"].get("epochs")
+    return (f"note: {run} stopped after epoch {state['epoch'] + 1} of {total}; these results use "
+            f"its best epoch so far ({state['best_epoch'] + 1}). Finish it with "
+            f"`moveint train --resume {run}`.")

@@ -23,7 +23,7 @@ import torch
 
 import moveint
 from moveint.datasets import InteractionDataset, data_record, load, split_validation
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
@@ -59,6 +59,28 @@ class TrainConfig(JsonConfig):
     # datasets); None: random initialisation
     init_from: str | None = None
     gru_backend: str = "auto"  # FastGRU kernels: auto (numba, else numpy) or torch (nn.GRU ops)
+
+    def __post_init__(self) -> None:
+        def bad(name: str, want: str) -> ConfigError:
+            return ConfigError(f"TrainConfig.{name} = {getattr(self, name)!r}: must be {want}")
+        def whole(v: object) -> bool:
+            return isinstance(v, int) and not isinstance(v, bool)
+        if not whole(self.epochs) or self.epochs < 1:
+            raise bad("epochs", "a whole number >= 1 (400 reproduces the paper)")
+        if not math.isfinite(self.lr) or self.lr <= 0:
+            raise bad("lr", "a finite number > 0 (PROTOCOL.md §5: 5e-4)")
+        if not math.isfinite(self.weight_decay) or self.weight_decay < 0:
+            raise bad("weight_decay", "a finite number >= 0")
+        if not 0 <= self.val_fraction < 1:
+            raise bad("val_fraction", "in [0, 1): the share of each action's trajectories held out")
+        if self.patience is not None and (not whole(self.patience) or self.patience < 1):
+            raise bad("patience", "None or a whole number of epochs >= 1")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise bad("lr_schedule", "'constant' or 'cosine'")
+        if self.ema_decay is not None and not 0 < self.ema_decay < 1:
+            raise bad("ema_decay", "None or in (0, 1)")
+        if not whole(self.num_threads) or self.num_threads < 1:
+            raise bad("num_threads", "a whole number >= 1")
 
 
 def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
