@@ -18,6 +18,7 @@ from moveint.runtime import (
     PEPPER_RIGHT_ARM_LIMITS,
     BodyFrame,
     ObservationError,
+    PolicyOptions,
     ReactivePolicy,
     offline_resample_step,
     rate_convention,
@@ -441,3 +442,121 @@ def test_play_cli_reports_latency_error_and_agreement(pepper_run, yumi_run, data
     assert run_cli(["play", str(pepper_run), "--trajectory", "99", "--data-dir",
                     str(data_dir)]) == 2
     assert "trajectories 0..10" in capsys.readouterr().err
+
+
+# -- review fixes: option validation, rejected frames, unit hints, README example ---------------
+@pytest.mark.parametrize("bad", [
+    {"max_delta": -0.1}, {"max_delta": float("nan")}, {"max_delta": 0.0},
+    {"max_delta": [0.1, float("nan"), 0.1, 0.1]}, {"max_delta": "fast"},
+    {"max_gap": 2.5}, {"max_gap": -1}, {"max_gap": True},
+    {"smoothing": float("nan")}, {"start_threshold": float("nan")}, {"start_threshold": -1.0},
+    {"input_rate": float("nan")}, {"input_rate": 0.0}, {"resample_step": (2.5, 1)},
+    {"resample_step": float("inf")}, {"body_frame": "shoulder_midpoint"}, {"check_units": "no"}])
+def test_policy_options_refuse_bad_values(bad):
+    from moveint.errors import ConfigError
+
+    (name, value), = bad.items()
+    with pytest.raises(ConfigError, match=f"{name}=") as exc:
+        PolicyOptions(**bad)
+    assert "must be" in str(exc.value) and isinstance(exc.value, ValueError)
+
+
+def test_policy_options_checked_against_the_dataset(tmp_path):
+    from moveint.errors import ConfigError
+
+    run = random_run(tmp_path)
+    with pytest.raises(ConfigError, match="max_delta has 2 values.*RShoulderPitch"):
+        ReactivePolicy.from_run(run, FAST[0], max_delta=[0.1, 0.2])
+    with pytest.raises(ConfigError, match="initial_command"):
+        ReactivePolicy.from_run(run, FAST[0], initial_command=[0.0, np.nan, 0.0, 0.5])
+    with pytest.raises(ConfigError, match="NaN"):
+        ReactivePolicy.from_run(run, FAST[0], limits=(np.nan, 1.0))
+    # accepted: numpy scalars, per-joint values, inf = no rate limit on that joint
+    pol = ReactivePolicy.from_run(run, FAST[0], max_gap=np.int64(3), limits=None,
+                                  max_delta=[0.01, np.inf, np.float64(0.01), 0.01])
+    cmds = np.stack([r.command for r in pol.run(arm_motion(40) * 3.0) if r.command is not None])
+    assert np.abs(np.diff(cmds[:, [0, 2, 3]], axis=0)).max() <= 0.01 + 1e-12
+
+
+@pytest.mark.parametrize("bad", [np.zeros(8), ["a"] * 9])
+def test_rejected_frame_keeps_its_time_slot(tmp_path, bad):
+    """A frame refused with ObservationError counts as missing, exactly as None does."""
+    run = random_run(tmp_path)
+    frames = arm_motion(40)
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    ref = [pol.step(None if t == 20 else f) for t, f in enumerate(frames)]
+    pol.reset()
+    out = []
+    for t, f in enumerate(frames):
+        try:
+            out.append(pol.step(bad if t == 20 else f))
+        except ObservationError as exc:
+            assert "counted as a missing frame" in str(exc)
+            out.append(None)
+    assert out[21].filled == ref[21].filled == 1 and out[21].frame == 21
+    for a, b in zip(out[21:], ref[21:], strict=True):
+        np.testing.assert_array_equal(a.window, b.window)
+
+
+def test_skeleton_lacking_joints_keeps_its_time_slot(tmp_path):
+    run = random_run(tmp_path)
+    body = arm_motion(30)
+    skel = [{"right_shoulder": b[0:3], "right_elbow": b[3:6], "right_wrist": b[6:9],
+             "left_shoulder": b[0:3] + [0.0, 0.34, 0.0]} for b in body]
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    for k in skel[:10]:
+        pol.step_skeleton(k)
+    with pytest.raises(ObservationError, match="lacks joints.*missing frame"):
+        pol.step_skeleton({"right_shoulder": [0, 0, 0]})
+    assert pol.step_skeleton(skel[11]).filled == 1
+
+
+def test_torch_tensor_observations_are_accepted(tmp_path):
+    run = random_run(tmp_path)
+    frames = arm_motion(20)
+    ref = ReactivePolicy.from_run(run, FAST[0]).run(frames)
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    got = [pol.step(torch.tensor(f, requires_grad=True)) for f in frames]
+    np.testing.assert_array_equal(got[-1].window, ref[-1].window)
+    got = [pol.step(torch.tensor(f, dtype=torch.float32)) for f in frames]
+    assert got[-1].updated
+
+
+def test_millimetre_hint_names_what_works(tmp_path):
+    run = random_run(tmp_path)
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    mm = arm_motion(3) * 1000.0
+    with pytest.raises(ObservationError, match="divide the positions by 1000") as exc:
+        pol.step(mm[0])
+    assert "applies only to step_skeleton" in str(exc.value)
+    with pytest.raises(ObservationError, match="10 m"):  # still checked: not yet started
+        pol.step(mm[1])
+    assert pol.step(mm[2] / 1000.0).status == "warming_up"
+    pol.reset()
+    left = np.array([0.0, 340.0, 0.0])
+    skel = {"right_shoulder": mm[0][0:3], "right_elbow": mm[0][3:6] + 400.0,
+            "right_wrist": mm[0][6:9] + 800.0, "left_shoulder": mm[0][0:3] + left}
+    with pytest.raises(ObservationError, match=r"body_frame=BodyFrame\(\.\.\., scale=0\.001\)"):
+        pol.step_skeleton(skel)
+    assert not pol.body_frame.fixed  # a rejected frame does not fix the body frame
+
+
+def test_readme_robot_example_runs(tmp_path):
+    """The README's "On a robot" loop, verbatim, with a robot that refuses a None command."""
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## On a robot", 1)[1]
+    code = section.split("```python", 1)[1].split("```", 1)[0]
+    sent: list[np.ndarray] = []
+
+    class Robot:
+        def send(self, cmd: np.ndarray) -> None:
+            assert cmd is not None and np.isfinite(cmd).all()
+            sent.append(cmd)
+
+    run = random_run(tmp_path)
+    tracker = [None if t == 12 else f for t, f in enumerate(arm_motion(20))]
+    exec(code.replace('"runs/pepper-s0"', repr(str(run))),  # noqa: S102
+         {"tracker": tracker, "robot": Robot()})
+    assert len(sent) >= 14

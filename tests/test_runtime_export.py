@@ -11,7 +11,7 @@ from test_runtime import assert_steps_without_torch, batch, random_run, run_cli,
 
 from moveint.datasets import load
 from moveint.errors import CheckpointError
-from moveint.runtime import ReactivePolicy
+from moveint.runtime import PEPPER_RIGHT_ARM_LIMITS, ReactivePolicy
 from moveint.runtime.export import ONNX_FILE, onnx_metadata
 from moveint.runtime.torch_step import StepModule
 from moveint.training import checkpoint as ck
@@ -85,3 +85,90 @@ def test_stale_or_missing_export_is_refused(exported, tmp_path):
     with pytest.raises(CheckpointError, match="exported for 'nuisi-pepper'"):
         ReactivePolicy.from_run(yumi, "onnx", onnx_path=exported / ONNX_FILE)
     assert ck.load_json(exported / ck.CONFIG)["dataset"] == "nuisi-pepper"
+
+
+def _windows_seen(policy: ReactivePolicy, frames: np.ndarray) -> list[np.ndarray]:
+    """The windows the policy feeds its model while streaming ``frames``."""
+    seen: list[np.ndarray] = []
+    orig = policy._consume
+    policy._consume = lambda w: (seen.append(w.copy()), orig(w))[1]  # type: ignore[method-assign]
+    policy.reset()
+    policy.run(frames)
+    policy._consume = orig  # type: ignore[method-assign]
+    return seen
+
+
+def test_exported_command_is_clamped_and_self_describing(exported, data_dir):
+    import json
+
+    onnx = pytest.importorskip("onnx")
+    path = exported / ONNX_FILE
+    proto = onnx.load(str(path))
+    docs = {v.name: v.doc_string for v in [*proto.graph.input, *proto.graph.output]}
+    assert set(docs) == {"window", "h", "command", "robot", "alpha", "components", "h_new"}
+    assert all(docs.values())
+    assert "oldest first" in docs["window"] and "[pos, vel]" in docs["window"]
+    for text in (docs["command"], proto.doc_string):
+        assert "clamped to the joint limits" in text and "NOT applied" in text
+        assert "max_delta" in text and "smoothing" in text
+    meta = onnx_metadata(path)
+    assert meta["moveint.window_order"] == "oldest-first"
+    assert (meta["moveint.human_units"], meta["moveint.robot_units"]) == ("m (pos), m/frame (vel)",
+                                                                          "rad")
+    assert json.loads(meta["moveint.limits"]) == {k: list(v) for k, v in
+                                                  PEPPER_RIGHT_ARM_LIMITS.items()}
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    # on a real trajectory the graph's command is StepResult.command (limits only)
+    policy = ReactivePolicy.from_run(exported, "numpy")
+    frames = load("nuisi-pepper", "test", data_dir)[0].human[:, :9]
+    results = [r for r in policy.run(frames) if r.updated]
+    h = np.zeros(15, np.float32)
+    cmds = []
+    for w in _windows_seen(policy, frames):
+        cmd, *_, h = sess.run(None, {"window": w.astype(np.float32), "h": h})
+        cmds.append(cmd)
+    np.testing.assert_allclose(np.stack(cmds), np.stack([r.command for r in results]), atol=1e-6)
+    # windows far out of distribution drive the raw prediction past the limits
+    lo, hi = policy.limits
+    rng = np.random.default_rng(0)
+    outside = 0
+    for _ in range(200):
+        x = rng.normal(0, 30, 90).astype(np.float32)
+        hs = np.tanh(rng.normal(0, 2, 15)).astype(np.float32)
+        cmd, robot, *_ = sess.run(None, {"window": x, "h": hs})
+        outside += int(((robot[0] < lo) | (robot[0] > hi)).any())
+        assert ((cmd >= lo) & (cmd <= hi)).all()
+        np.testing.assert_allclose(cmd, np.clip(robot[0], lo, hi), atol=1e-6)
+    assert outside > 0
+
+
+def test_onnx_backend_matches_numpy_with_post_processing(exported, data_dir):
+    frames = load("nuisi-pepper", "test", data_dir)[3].human[:, :9]
+    opts = {"smoothing": 0.3, "max_delta": 0.002}
+    ref = ReactivePolicy.from_run(exported, "numpy", **opts).run(frames)
+    got = ReactivePolicy.from_run(exported, "onnx", **opts).run(frames)
+    assert any(r.rate_limited for r in ref)
+    for a, b in zip(got, ref, strict=True):
+        assert (a.updated, a.rate_limited) == (b.updated, b.rate_limited)
+        if b.command is not None:
+            np.testing.assert_allclose(a.command, b.command, atol=1e-6)
+            np.testing.assert_allclose(a.window, b.window, atol=1e-6)
+
+
+def test_export_clamps_to_custom_limits(tmp_path):
+    import json
+
+    from moveint.runtime.export import export_onnx
+
+    run = random_run(tmp_path, seed=2)
+    path = export_onnx(run, tmp_path / "custom.onnx", limits={"RElbowRoll": (0.1, 0.2)})
+    meta = onnx_metadata(path)
+    assert json.loads(meta["moveint.limits"])["RElbowRoll"] == [0.1, 0.2]
+    assert json.loads(meta["moveint.limits"])["RElbowYaw"] == [None, None]
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        cmd, robot, *_ = sess.run(None, {"window": rng.normal(0, 3, 90).astype(np.float32),
+                                         "h": np.zeros(15, np.float32)})
+        assert 0.1 <= cmd[3] <= 0.2
+        np.testing.assert_array_equal(cmd[:3], robot[0, :3])

@@ -1,10 +1,16 @@
 """Export one reactive step to ONNX and run it with onnxruntime (no PyTorch at run time).
 
-Graph: inputs ``window`` (I,) float32 — w human frames ``[pos, vel]`` concatenated frame after
-frame — and ``h`` (H,) float32, the GRU state (zeros at the start of an interaction); outputs
-``command`` (R,), ``robot`` (w, R), ``alpha`` (N,), ``components`` (N, w, R), ``h_new`` (H,).
-The model's metadata (``metadata_props``) records the dataset, layout, rates and the sha256 of
-the weights it was exported from, so a stale export is detected.
+Graph inputs: ``window`` (I,) float32, the last w human frames oldest first, each frame
+``[pos, vel]`` (``moveint.human_layout``), concatenated frame after frame (index k F + j = frame
+k, feature j); ``h`` (H,) float32, the GRU state (zeros at the start of an interaction, then the
+previous ``h_new``). Outputs: ``command`` (R,) = ``robot[0]`` clamped to the joint limits the
+policy had at export (``moveint.limits``), ``robot`` (w, R), ``alpha`` (N,), ``components``
+(N, w, R) (raw, not clamped) and ``h_new`` (H,). The stateful stages of ``ReactivePolicy``
+(command smoothing, the ``max_delta`` rate limit, start detection, gap filling, velocity and
+resampling) are not in the graph: a caller running the file directly applies them itself.
+Every input and output has a doc_string; the model's ``metadata_props`` record the dataset,
+units, layouts, window order, limits, rates and the sha256 of the weights it was exported
+from, so a stale export is detected.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from moveint.errors import CheckpointError
+from moveint.runtime.conventions import parse_limits
 from moveint.runtime.weights import WEIGHTS, read_config
 
 ONNX_FILE = "model.onnx"
@@ -47,16 +54,17 @@ def _need(module: str, pip_name: str) -> Any:
 
 
 def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None,
-                check: bool = True) -> Path:
+                check: bool = True, *, limits: Any = "default") -> Path:
     """Write the run's one-step model to ``out`` (default ``RUN_DIR/model.onnx``); returns it.
 
-    With ``check`` (and onnxruntime installed) the file is run once against PyTorch on a random
-    window and state; a mismatch above 1e-4 raises.
+    ``limits`` (as ``PolicyOptions.limits``; default: Pepper's table for Pepper datasets) are
+    the joint limits the graph clamps its ``command`` output to. With ``check`` (and
+    onnxruntime installed) the file is run once against PyTorch on a random window and state; a
+    mismatch above 1e-4 raises.
     """
     import torch
 
     from moveint.datasets import registry
-    from moveint.runtime.conventions import velocity_rate
     from moveint.runtime.torch_step import StepModule
     from moveint.training.moveint_method import load_model
 
@@ -64,7 +72,13 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     _need("onnxscript", "onnxscript")
     run = Path(run_dir)
     model, cfg = load_model(run)
-    step = StepModule(model).eval()
+    info = registry.info_for_run(cfg)
+    lims = parse_limits(limits, info)
+    # The output keeps the name `command` and is made safe to send (clamped) rather than renamed:
+    # the clamp is stateless, so graph and ReactivePolicy (which clamps last) agree on it; the
+    # stateful stages cannot live in a one-step graph without extra state inputs, so their
+    # absence is stated in the output's doc_string, the metadata and docs/runtime.md.
+    step = StepModule(model, lims).eval()
     mc = model.cfg
     H = mc.num_components * mc.latent_dim
     gen = torch.Generator().manual_seed(0)
@@ -87,25 +101,15 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         raise CheckpointError(f"{run}: ONNX export failed ({type(exc).__name__}: {exc})") from exc
     finally:
         logger.setLevel(level)
-    info = registry.info_for_run(cfg)
-    meta = {
-        "moveint.dataset": cfg["dataset"],
-        "moveint.window": str(mc.window),
-        "moveint.input_dim": str(mc.input_dim),
-        "moveint.target_dim": str(mc.target_dim),
-        "moveint.hidden_size": str(H),
-        "moveint.num_components": str(mc.num_components),
-        "moveint.model_rate_hz": f"{info.sample_rate:g}",
-        "moveint.velocity_rate_hz": f"{velocity_rate(info):g}",
-        "moveint.human_layout": json.dumps(list(info.human_layout)),
-        "moveint.robot_layout": json.dumps(list(info.robot_layout)),
-        "moveint.weights_sha256": file_sha256(run / WEIGHTS),
-        "moveint.config": json.dumps(cfg["model"]),
-    }
+    meta = _metadata(cfg, info, mc, H, lims, file_sha256(run / WEIGHTS))
     proto = onnx.load(str(tmp))
     onnx.helper.set_model_props(proto, meta)
-    proto.doc_string = (f"MoVEInt one reactive step for {cfg['dataset']}: inputs "
-                        f"{', '.join(INPUTS)}; outputs {', '.join(OUTPUTS)} (moveint export)")
+    docs = _io_docs(info, mc, H, lims)
+    for v in [*proto.graph.input, *proto.graph.output]:
+        v.doc_string = docs.get(v.name, v.doc_string)
+    proto.doc_string = (f"MoVEInt one reactive step for {cfg['dataset']} (moveint export): inputs "
+                        f"{', '.join(INPUTS)}; outputs {', '.join(OUTPUTS)}. {meta['moveint.command']}"
+                        " See each input's / output's doc_string and metadata_props moveint.*.")
     onnx.checker.check_model(proto)
     onnx.save(proto, str(tmp))
     os.replace(tmp, dest)
@@ -122,6 +126,78 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         if err > 1e-4:
             raise CheckpointError(f"{dest}: onnxruntime disagrees with PyTorch by {err:.2e}")
     return dest
+
+
+def _limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | None) -> str:
+    """{joint: [lo, hi]} with null for an unbounded side (JSON has no infinity); "none"."""
+    if lims is None:
+        return "none"
+    lo, hi = ([float(v) if np.isfinite(v) else None for v in a] for a in lims)
+    return json.dumps({n: [a, b] for n, a, b in zip(names, lo, hi, strict=True)})
+
+
+def _command_doc(info: Any, lims: tuple[np.ndarray, np.ndarray] | None) -> str:
+    clamp = ("clamped to the joint limits in metadata moveint.limits" if lims is not None else
+             "not clamped (the run has no joint limits)")
+    return (f"command = robot[0], the first predicted robot frame, {clamp}. NOT applied in the "
+            "graph (stateful: the caller must apply them, as ReactivePolicy does): command "
+            "smoothing, the max_delta rate limit, start detection, missing-frame filling, and "
+            "building the window (velocity, resampling).")
+
+
+def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
+              lims: tuple[np.ndarray, np.ndarray] | None, sha: str) -> dict[str, str]:
+    from moveint.runtime.conventions import position_layout, velocity_rate
+
+    return {
+        "moveint.dataset": cfg["dataset"],
+        "moveint.window": str(mc.window),
+        "moveint.input_dim": str(mc.input_dim),
+        "moveint.target_dim": str(mc.target_dim),
+        "moveint.hidden_size": str(H),
+        "moveint.num_components": str(mc.num_components),
+        "moveint.model_rate_hz": f"{info.sample_rate:g}",
+        "moveint.velocity_rate_hz": f"{velocity_rate(info):g}",
+        "moveint.human_layout": json.dumps(list(info.human_layout)),
+        "moveint.observation_layout": json.dumps(list(position_layout(info))),
+        "moveint.window_layout": (f"{mc.window} frames, oldest first, concatenated; each frame "
+                                  f"[pos, vel] = moveint.human_layout ({len(info.human_layout)} "
+                                  "values); window[k * F + j] = frame k, feature j"),
+        "moveint.window_order": "oldest-first",
+        "moveint.velocity": (f"first difference of positions in per-frame units of "
+                             f"{velocity_rate(info):g} Hz frames; 0 on the first frame"),
+        "moveint.human_units": info.human_units,
+        "moveint.robot_layout": json.dumps(list(info.robot_layout)),
+        "moveint.robot_units": info.robot_units,
+        "moveint.limits": _limits_json(tuple(info.robot_layout), lims),
+        "moveint.command": _command_doc(info, lims),
+        "moveint.h_init": "zeros at the start of every interaction",
+        "moveint.weights_sha256": sha,
+        "moveint.config": json.dumps(cfg["model"]),
+    }
+
+
+def _io_docs(info: Any, mc: Any, H: int, lims: tuple[np.ndarray, np.ndarray] | None
+             ) -> dict[str, str]:
+    """doc_string of every graph input and output."""
+    from moveint.runtime.conventions import velocity_rate
+
+    F, w, n = len(info.human_layout), mc.window, mc.num_components
+    r = len(info.robot_layout)
+    robot = f"{list(info.robot_layout)} in {info.robot_units}"
+    return {
+        "window": (f"({w * F},) float32: the last {w} human frames, oldest first, concatenated; "
+                   f"each frame {F} values [pos, vel] = {list(info.human_layout)}, units "
+                   f"{info.human_units} (dataset body frame); vel = first difference per "
+                   f"{velocity_rate(info):g} Hz frame (0 on the first frame); model rate "
+                   f"{info.sample_rate:g} Hz"),
+        "h": f"({H},) float32 GRU state: zeros at the start of an interaction, then h_new",
+        "command": f"({r},) {robot}. " + _command_doc(info, lims),
+        "robot": f"({w}, {r}) the predicted next {w} robot frames {robot}, raw (not clamped)",
+        "alpha": f"({n},) mixture weights (sum to 1)",
+        "components": f"({n}, {w}, {r}) each mixture component's decoded window, raw",
+        "h_new": f"({H},) the next GRU state: pass it as h with the next window",
+    }
 
 
 def onnx_metadata(path: str | os.PathLike) -> dict[str, str]:

@@ -1,4 +1,9 @@
-"""Online features: per-frame ``[pos, vel]`` exactly as the training features, a w-frame window.
+"""Online features: per-frame ``[pos, vel]`` made as the training features, a w-frame window.
+
+Exactly the training features for frames at the model's rate, and for a replayed recording
+with its offline step (``offline_resample_step``); a live stream at another rate uses the
+nominal step (e.g. 5 for HRI-Yumi at 100 Hz, where training used (T - 1)/(floor(0.2 T) - 1)),
+so its model frames differ slightly (docs/runtime.md gives the measured effect).
 
 ``FeatureStream.push(pos, consume)`` takes one frame of positions at the input rate and calls
 ``consume(window)`` for each model window that became ready (usually 0 or 1 per frame).

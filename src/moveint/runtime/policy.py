@@ -16,6 +16,7 @@ command is the first predicted frame. The stream, its rates, gaps and options ar
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ import numpy as np
 
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.runtime.conventions import (
     ObservationError,
     RateConvention,
@@ -106,7 +107,11 @@ class StepResult:
 
 @dataclass
 class PolicyOptions:
-    """Optional behaviour of ``ReactivePolicy`` (all off by default except the joint limits)."""
+    """Optional behaviour of ``ReactivePolicy`` (all off by default except the joint limits).
+
+    Checked on creation: a value of the wrong kind (NaN, negative, non-integer count) raises
+    ``ConfigError`` naming the option and the expected form.
+    """
 
     input_rate: float | None = None  # Hz of the frames fed to step(); default: the model's rate
     resample_step: float | tuple[int, int] | None = None  # input frames per model frame override
@@ -120,12 +125,58 @@ class PolicyOptions:
     check_units: bool = True  # refuse a first frame farther than 10 m from the origin (mm?)
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.smoothing < 1.0:
-            raise ValueError(f"smoothing must be in [0, 1), got {self.smoothing}")
-        if self.start_threshold is not None and self.start_threshold < 0:
-            raise ValueError(f"start_threshold must be >= 0 m, got {self.start_threshold}")
-        if self.max_gap < 0:
-            raise ValueError(f"max_gap must be >= 0 frames, got {self.max_gap}")
+        """Refuse a value that would silently misbehave (NaN passes every comparison)."""
+        if self.input_rate is not None and not _positive(self.input_rate):
+            raise ConfigError(f"input_rate={self.input_rate!r}: must be a finite frame rate > 0 Hz "
+                              "(or None for the model's rate)")
+        rs = self.resample_step
+        if isinstance(rs, tuple):
+            if (len(rs) != 2 or not all(_integer(v) for v in rs) or rs[1] <= 0
+                    or rs[0] < rs[1]):
+                raise ConfigError(f"resample_step={rs!r}: a tuple must be two integers (num, den) "
+                                  "with num >= den > 0 input frames per model frame, e.g. "
+                                  "offline_resample_step(T, 0.2)")
+        elif rs is not None and not (_positive(rs) and rs >= 1):
+            raise ConfigError(f"resample_step={rs!r}: must be a finite number >= 1 of input frames "
+                              "per model frame, a tuple (num, den), or None")
+        if self.start_threshold is not None and not (_finite(self.start_threshold)
+                                                     and self.start_threshold >= 0):
+            raise ConfigError(f"start_threshold={self.start_threshold!r}: must be a finite "
+                              "distance >= 0 m, or None to start on the first frame")
+        if not (_finite(self.smoothing) and 0.0 <= self.smoothing < 1.0):
+            raise ConfigError(f"smoothing={self.smoothing!r}: must be a number in [0, 1) "
+                              "(0 = off)")
+        if self.max_delta is not None:
+            try:
+                md = np.asarray(self.max_delta, dtype=np.float64)
+            except (TypeError, ValueError):
+                md = np.full(1, np.nan)
+            # 0 would freeze the command; +inf lifts the limit for that joint
+            if md.ndim > 1 or md.size == 0 or not (md > 0).all():
+                raise ConfigError(f"max_delta={self.max_delta!r}: must be > 0 (a number or one "
+                                  "per joint, command units per model step; inf = no limit for "
+                                  "that joint), or None to switch the rate limit off")
+        if not _integer(self.max_gap) or self.max_gap < 0:
+            raise ConfigError(f"max_gap={self.max_gap!r}: must be a whole number >= 0 of missing "
+                              "input frames (0 restarts the window on every gap)")
+        if self.body_frame is not None and not isinstance(self.body_frame, BodyFrame):
+            raise ConfigError(f"body_frame={self.body_frame!r}: must be a "
+                              "moveint.runtime.BodyFrame or None")
+        if not isinstance(self.check_units, bool | np.bool_):
+            raise ConfigError(f"check_units={self.check_units!r}: must be True or False")
+
+
+def _finite(v: object) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool) \
+        and math.isfinite(v)
+
+
+def _positive(v: object) -> bool:
+    return _finite(v) and v > 0  # type: ignore[operator]
+
+
+def _integer(v: object) -> bool:
+    return isinstance(v, int | np.integer) and not isinstance(v, bool)
 
 
 def _make_backend(name: str, run: Path, weights: str, onnx_path: str | os.PathLike | None
@@ -170,11 +221,16 @@ class ReactivePolicy:
         self.n_pos, self.frame_dim = len(self.layout), len(self.robot_layout)
         self.convention: RateConvention = rate_convention(info, opts.input_rate, opts.resample_step)
         self.limits = parse_limits(opts.limits, info)
+        if self.limits is not None and np.isnan(np.concatenate(self.limits)).any():
+            raise ConfigError(f"limits={opts.limits!r} contain NaN; give numbers (lo, hi) per "
+                              "joint (-inf / inf for no bound)")
         self.max_delta = (None if opts.max_delta is None else
-                          np.broadcast_to(np.asarray(opts.max_delta, np.float64),
-                                          (self.frame_dim,)).copy())
+                          self._vector(opts.max_delta, "max_delta", scalar_ok=True))
         self.initial_command = (None if opts.initial_command is None else
                                 self._vector(opts.initial_command, "initial_command"))
+        if self.initial_command is not None and not np.isfinite(self.initial_command).all():
+            raise ConfigError(f"initial_command={opts.initial_command!r}: must be finite (it is "
+                              "sent before the first prediction)")
         self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
                            else BodyFrame(origin=default_origin(info.name)))  # own copy: state
         self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
@@ -208,8 +264,8 @@ class ReactivePolicy:
         known = {f.name for f in dataclasses.fields(PolicyOptions)}
         unknown = sorted(set(options) - known)
         if unknown:
-            raise ValueError(f"unknown ReactivePolicy option(s) {unknown}; options: "
-                             f"{', '.join(sorted(known))}")
+            raise ConfigError(f"unknown ReactivePolicy option(s) {unknown}; options: "
+                              f"{', '.join(sorted(known))}")
         run = Path(run_dir)
         opts = PolicyOptions(**options)
         step, cfg = _make_backend(backend, run, weights, onnx_path)
@@ -243,18 +299,27 @@ class ReactivePolicy:
 
     # -- per frame -----------------------------------------------------------------------------
     def step(self, obs: Sequence[float] | np.ndarray | None) -> StepResult:
-        """One observation: ``len(self.layout)`` positions (m, dataset body frame) or None."""
+        """One observation: ``len(self.layout)`` positions (m, dataset body frame) or None.
+
+        Accepts a sequence, a numpy array (also ``(joints, 3)``) or a torch tensor (detached).
+        A frame that raises ``ObservationError`` for its shape or content has already been
+        counted as a missing frame, like None: a loop that catches the error and goes on keeps
+        its time base (the gap is filled from the next good frame). A first frame refused as
+        millimetres (``check_units``) starts nothing; the next frame is checked again.
+        """
         self._frame += 1
         if obs is None:
             return self._missing("missing")
+        if not isinstance(obs, np.ndarray) and hasattr(obs, "detach") and hasattr(obs, "cpu"):
+            obs = obs.detach().cpu().numpy()  # a torch tensor (maybe requiring grad / on a GPU)
         try:
             pos = np.array(obs, dtype=np.float64)  # a copy: callers may reuse their buffer
-        except (TypeError, ValueError) as exc:
-            raise ObservationError(f"observation {obs!r:.60} is not numeric; {self._expect()}"
-                                   ) from exc
+        except (TypeError, ValueError, RuntimeError) as exc:
+            raise self._reject(f"observation {obs!r:.60} is not numeric; {self._expect()}"
+                               ) from exc
         if pos.shape != self._shape:
             if pos.size != self.n_pos or pos.ndim > 2:
-                raise ObservationError(f"observation has shape {pos.shape}; {self._expect()}")
+                raise self._reject(f"observation has shape {pos.shape}; {self._expect()}")
             pos = pos.reshape(self.n_pos)
         if not all_finite(pos):
             return self._missing("non-finite")
@@ -262,28 +327,44 @@ class ReactivePolicy:
 
     def step_skeleton(self, joints: Mapping[str, Sequence[float] | None] | np.ndarray | None
                       ) -> StepResult:
-        """One tracker skeleton (``skeleton.JOINTS`` -> xyz) normalised by ``body_frame``."""
+        """One tracker skeleton (``skeleton.JOINTS`` -> xyz) normalised by ``body_frame``.
+
+        As in ``step``, a skeleton that raises ``ObservationError`` counts as a missing frame.
+        """
         if self.n_pos != 9:
             raise ObservationError(f"{self.info.name}: step_skeleton supports the right-arm "
                                    f"layout (9 positions); this dataset takes {self.n_pos}")
         self._frame += 1
-        arr = skeleton_array(joints)
+        try:
+            arr = skeleton_array(joints)
+        except ObservationError as exc:
+            raise self._reject(str(exc)) from exc
         if arr is None:
             return self._missing("missing")
         if not np.isfinite(arr).all():
             return self._missing("non-finite")
         return self._ingest(arr[:3].ravel() * self.body_frame.scale, arr, self.body_frame)
 
+    def _reject(self, msg: str) -> ObservationError:
+        """Count the rejected frame as missing (its time slot stays) and return the error."""
+        self._missing("rejected")
+        return ObservationError(f"{msg}. This frame was counted as a missing frame (as None "
+                                "is), so the stream's time base is kept")
+
     def _expect(self) -> str:
         return (f"{self.info.name} expects {self.n_pos} values in this order: "
                 f"{', '.join(self.layout)} ({self.info.human_units.split(' (')[0]}, the dataset's "
                 "body frame); velocities are computed by the policy")
 
-    def _vector(self, v: Sequence[float], what: str) -> np.ndarray:
+    def _vector(self, v: float | Sequence[float], what: str, scalar_ok: bool = False
+                ) -> np.ndarray:
         a = np.asarray(v, dtype=np.float64).reshape(-1)
+        if scalar_ok and a.size == 1:
+            return np.full(self.frame_dim, a[0])
         if a.size != self.frame_dim:
-            raise ValueError(f"{what} has {a.size} values; {self.info.name} commands "
-                             f"{self.frame_dim}: {', '.join(self.robot_layout)}")
+            raise ConfigError(f"{what} has {a.size} values; {self.info.name} commands "
+                              f"{self.frame_dim}: {', '.join(self.robot_layout)}"
+                              f"{' (or give one number for all)' if scalar_ok else ''}")
         return a
 
     def _ingest(self, motion: np.ndarray, raw: np.ndarray, frame: BodyFrame | None
@@ -308,12 +389,17 @@ class ReactivePolicy:
         else:
             pos = raw
         if self._fresh:
-            self._fresh = False
             if self.options.check_units and np.abs(pos).max() > 10.0:
+                fix = ("pass body_frame=BodyFrame(..., scale=0.001) to from_run" if frame is not None
+                       else "divide the positions by 1000 before step(); BodyFrame(scale=...) "
+                       "applies only to step_skeleton")
+                if frame is not None:
+                    frame.reset()  # do not keep a body frame fixed from a rejected frame
                 raise ObservationError(f"first frame {np.round(pos, 3).tolist()} lies more than "
                                        "10 m from the origin; positions must be metres in the "
-                                       "dataset's body frame (millimetres? use "
-                                       "BodyFrame(scale=0.001) or divide by 1000)")
+                                       f"dataset's body frame (millimetres? {fix}). Nothing was "
+                                       "fed to the model; the next frame is checked again")
+            self._fresh = False  # only a frame that passed the check starts the stream
         self._held_reason = ""
         n = self._stream.push(pos, self._consume)
         held = bool(self._held_reason)

@@ -17,14 +17,25 @@ from moveint.models.moveint import MoVEInt
 
 class StepModule(nn.Module):
     """forward(window (I,), h (H,)) -> command (R,), robot (w, R), alpha (N,),
-    components (N, w, R), h_new (H,) — R robot features per frame, w frames."""
+    components (N, w, R), h_new (H,) — R robot features per frame, w frames.
 
-    def __init__(self, model: MoVEInt) -> None:
+    ``command`` is ``robot[0]``, clamped to ``limits`` (lo (R,), hi (R,)) when given: the
+    stateless part of ``ReactivePolicy``'s post-processing, so an exported graph never commands
+    an angle outside the joint limits.
+    """
+
+    def __init__(self, model: MoVEInt,
+                 limits: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         super().__init__()
         self.model = model
         cfg = model.cfg
         self.w, self.n, self.z = cfg.window, cfg.num_components, cfg.latent_dim
         self.r = cfg.target_dim // cfg.window
+        self.clamp = limits is not None
+        if limits is not None:
+            lo, hi = limits
+            self.register_buffer("lo", torch.from_numpy(_inward(lo, np.inf)), persistent=False)
+            self.register_buffer("hi", torch.from_numpy(_inward(hi, -np.inf)), persistent=False)
 
     def forward(self, x: torch.Tensor, h: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -38,7 +49,17 @@ class StepModule(nn.Module):
         mu_hat, _ = losses.mixture_prior(alpha, mu, torch.ones_like(mu))  # (1, Z)
         dec = self.model.robot_decoder(torch.cat([mu_hat, mu[0]]))  # (1 + N, w R)
         robot = dec[0].view(self.w, self.r)
-        return (robot[0], robot, alpha[0], dec[1:].view(self.n, self.w, self.r), h_new[0])
+        command = torch.minimum(torch.maximum(robot[0], self.lo), self.hi) if self.clamp else robot[0]
+        return (command, robot, alpha[0], dec[1:].view(self.n, self.w, self.r), h_new[0])
+
+
+def _inward(limit: np.ndarray, toward: float) -> np.ndarray:
+    """float32 limits rounded inward (toward ``toward``): float32 rounding of a float64 limit
+    could otherwise land just outside it."""
+    lim = np.asarray(limit, np.float64)
+    f = lim.astype(np.float32)
+    out = np.where((f < lim) if toward > 0 else (f > lim), np.nextafter(f, np.float32(toward)), f)
+    return out.astype(np.float32)
 
 
 class TorchStep:

@@ -1,8 +1,10 @@
 """One interface for every method (MoVEInt and the baselines): fit, load, predict online.
 
 A method is registered under a name; its run directories carry that name in
-``config.json["method"]``, so ``evaluate``, ``reproduce``, ``compare``, the runtime and the
-figures work for any of them.
+``config.json["method"]``, so ``evaluate``, ``reproduce``, ``compare`` and the figures work for
+any of them. The reactive runtime (``moveint.runtime``: ``ReactivePolicy.from_run``, ``moveint
+play``, ``moveint export``) runs MoVEInt runs only and refuses MILD, Bütepage and HMM-GMR runs
+with a ``CheckpointError``: it executes MoVEInt's one-step network (``runtime.weights``).
 """
 
 from __future__ import annotations
