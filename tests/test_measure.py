@@ -5,7 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from moveint.evaluation.measure import mean_of_actions, pool_by_action, window_errors
+from moveint.datasets import formats
+from moveint.evaluation.evaluate import EvalResult, format_table, save_result
+from moveint.evaluation.measure import ActionScore, mean_of_actions, pool_by_action, window_errors
+from moveint.evaluation.paper import PUBLISHED_COUNTS, paper_note
 
 
 def test_cartesian_window_error_hand_computed():
@@ -38,3 +41,57 @@ def test_pool_by_action_population_std_and_scale():
 def test_shape_mismatch_is_an_error():
     with pytest.raises(ValueError, match="must both be"):
         window_errors(np.zeros((2, 20)), np.zeros((2, 35)), 5, 4, 1)
+
+
+# -- which results the paper's Table II values are printed beside ------------------------------
+
+def _result(split: str = "test", counts=(3, 3, 3, 2), dataset: str = "nuisi-pepper",
+            unit: str = "rad^2") -> EvalResult:
+    names = ("wave", "handshake", "rocket", "parachute")
+    scores = [ActionScore(a, 0.05, 0.01, 100 * n, n) for a, n in zip(names, counts, strict=True)]
+    return EvalResult("run", dataset, split, unit, scores)
+
+
+PAPER_WAVE = "0.044 ± 0.048"  # MoVEInt, NuiSI HRI-Pepper, wave
+
+
+def test_paper_values_beside_the_published_test_split():
+    table = format_table(_result())
+    assert PAPER_WAVE in table and "ratio" in table and "omitted" not in table
+
+
+def test_no_paper_values_beside_the_train_split(tmp_path):
+    result = _result("train", (9, 8, 9, 7))  # the published train counts: still not comparable
+    table = format_table(result)
+    assert PAPER_WAVE not in table and "ratio" not in table
+    assert "paper values omitted: Table II is measured on the test split, this is the 'train'" in table
+    save_result(result, tmp_path / "eval_train")
+    rows = (tmp_path / "eval_train.csv").read_text().splitlines()
+    assert rows[1].split(",")[7:9] == ["", ""]  # paper_mean, paper_std left empty
+
+
+def test_no_paper_values_beside_a_file_that_is_not_the_published_one():
+    table = format_table(_result(counts=(3, 3, 3, 1)))  # one parachute trajectory missing
+    assert PAPER_WAVE not in table and "ratio" not in table
+    assert "parachute 1" in table and "parachute 2" in table and "not the published data" in table
+    assert paper_note("nuisi-pepper", "test", {"wave": 3, "handshake": 3, "rocket": 3}) != ""
+
+
+def test_datasets_without_paper_values_need_no_note():
+    assert paper_note("synthetic", "train", {"wave": 1}) == ""
+    assert paper_note("my-handover", "test", {}) == ""
+
+
+def test_unit_is_not_nested_in_parentheses():
+    table = format_table(_result(dataset="nuisi-hhi", unit="x100 (paper's 'cm')"))
+    assert "unit x100 (paper's 'cm')" in table.splitlines()[0]
+    assert "(x100 (" not in table
+
+
+def test_published_counts_match_the_readers_index_ranges():
+    # PROTOCOL.md §1 is implemented twice: the readers' action ranges and the paper's counts
+    for dataset, folder in (("buetepage-hhi", "buetepage"), ("buetepage-pepper", "buetepage"),
+                            ("buetepage-yumi", "buetepage_hr"), ("handover-hhi", "alap")):
+        for split, ends in formats.RANGES[folder].items():
+            counts = np.diff((0, *ends)).tolist()
+            assert list(PUBLISHED_COUNTS[dataset][split].values()) == counts, (dataset, split)

@@ -9,8 +9,11 @@ from __future__ import annotations
 import argparse
 import base64
 import dataclasses
+import html
 import io
+import json
 import re
+import shutil
 import sys
 
 import matplotlib
@@ -20,8 +23,9 @@ from PIL import Image
 
 from moveint import viz
 from moveint.datasets import registry
+from moveint.datasets.safe_npz import load_npz
 from moveint.errors import DataError
-from moveint.evaluation.evaluate import evaluate
+from moveint.evaluation.evaluate import evaluate, format_table
 from moveint.training import TrainConfig, train
 from moveint.training.methods import load_predictor
 from moveint.viz import data as vdata
@@ -247,7 +251,7 @@ def test_report_real_run_with_paper_values(pepper_run, data_dir, tmp_path):
 
 
 def test_report_across_seeds(syn_run, tmp_path_factory, tmp_path):
-    other = _run(tmp_path_factory, "synthetic", seed=1)
+    other = _run(tmp_path_factory, "synthetic", seed=1, refit=True)  # syn_run's setting, seed 1
     out = viz.write_report([syn_run, other], tmp_path / "seeds.html", dpi=DPI, figures=False)
     text = out.read_text()
     assert len(_check_self_contained(text)) == 2  # the curves of each run
@@ -255,6 +259,70 @@ def test_report_across_seeds(syn_run, tmp_path_factory, tmp_path):
     per_run = [[s.mean for s in evaluate(run, "test", save=False).scores] for run in (syn_run, other)]
     m, s = np.mean(per_run, axis=0), np.std(per_run, axis=0)
     assert f"{m[0]:.3f} ± {s[0]:.3f}" in text  # mean ± std of the per-seed means
+
+
+def _copy_run(run, dest, **train):
+    """A copy of ``run`` whose config.json stores other training settings (``train``)."""
+    shutil.copytree(run, dest)
+    cfg = json.loads((dest / "config.json").read_text())
+    cfg["train"].update(train)
+    (dest / "config.json").write_text(json.dumps(cfg))
+    return dest
+
+
+def test_report_pools_only_other_seeds_of_one_setting(syn_run, tmp_path_factory, tmp_path):
+    other = _run(tmp_path_factory, "synthetic", seed=1, refit=True)
+    longer = _copy_run(syn_run, tmp_path / "longer", epochs=400)  # seed 0, another setting
+    again = _copy_run(syn_run, tmp_path / "again")  # seed 0, same setting: a re-run, not a seed
+    twice = syn_run.parent / ".." / syn_run.parent.name / syn_run.name  # the same, another path
+    out = viz.write_report([syn_run, longer, twice, other, again], tmp_path / "r.html", dpi=DPI,
+                           figures=False)
+    text = html.unescape(out.read_text())
+    assert text.count("mean ± std across seeds") == 1  # one pooled table: syn_run + other only
+    assert "2 seeds (0, 1)" in text
+    per_run = [[s.mean for s in evaluate(r, "test", save=False).scores] for r in (syn_run, other)]
+    m, sd = np.mean(per_run, axis=0), np.std(per_run, axis=0)
+    assert f"{m[0]:.3f} ± {sd[0]:.3f}" in text
+    assert re.search(rf"{re.escape(str(longer))} not pooled with {re.escape(str(syn_run))}: "
+                     r"other training settings[^<]*epochs 400 vs 2", text)
+    assert f"{again} not pooled with {syn_run}: same seed 0" in text
+    assert f"{syn_run} was given more than once; counted once" in text
+    assert text.count(f"— {syn_run}</h2>") == 1  # its own section once
+    assert len(re.findall(r"<h2>synthetic · moveint — ", text)) == 4  # syn_run, longer, other, again
+
+
+def test_report_paper_columns_only_on_the_published_test_split(pepper_run, data_dir, tmp_path):
+    paper = "0.044 ± 0.048"  # MoVEInt's Table II wave value on NuiSI HRI-Pepper
+    test = viz.write_report([pepper_run], tmp_path / "test.html", data_dir=data_dir,
+                            figures=False).read_text()
+    assert paper in test and "paper values omitted" not in test
+    train = viz.write_report([pepper_run], tmp_path / "train.html", data_dir=data_dir,
+                             split="train", figures=False).read_text()
+    assert paper not in train and "ours / paper" not in train
+    assert "paper values omitted: Table II is measured on the test split" in html.unescape(train)
+    assert paper not in format_table(evaluate(pepper_run, "train", data_dir, save=False))
+
+    # A file that is not the published one: the test split without its last (parachute) trajectory
+    arrays = dict(load_npz(str(data_dir / "nuisi" / "traj_data.npz")))
+    sub = tmp_path / "subset"
+    (sub / "nuisi").mkdir(parents=True)
+    kept = np.empty(len(arrays["test_data"]) - 1, dtype=object)
+    kept[:] = list(arrays["test_data"][:-1])
+    arrays.update(test_data=kept, test_labels=arrays["test_labels"][:-1])
+    np.savez_compressed(sub / "nuisi" / "traj_data.npz", **arrays)
+    table = format_table(evaluate(pepper_run, "test", sub, save=False))
+    assert paper not in table and "parachute 1" in table and "not the published data" in table
+    page = html.unescape(viz.write_report([pepper_run], tmp_path / "sub.html", data_dir=sub,
+                                          figures=False).read_text())
+    assert paper not in page and "not the published data" in page
+
+
+def test_report_unit_is_not_nested_in_parentheses(syn_run, tmp_path_factory, tmp_path):
+    other = _run(tmp_path_factory, "synthetic", seed=1, refit=True)
+    text = html.unescape(viz.write_report([syn_run, other], tmp_path / "r.html", dpi=DPI,
+                                          figures=False).read_text())
+    assert "unit x100 (paper's 'cm')" in text
+    assert "(x100 (" not in text
 
 
 # -- command line -----------------------------------------------------------------------------

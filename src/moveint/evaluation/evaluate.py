@@ -13,7 +13,7 @@ import numpy as np
 from moveint.datasets import InteractionDataset, load_for_run
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
-from moveint.evaluation.paper import paper_value
+from moveint.evaluation.paper import paper_note, paper_value
 from moveint.training import checkpoint as ck
 from moveint.training.methods import load_predictor, predict_dataset
 from moveint.training.moveint_method import load_model  # noqa: F401  (re-exported)
@@ -28,6 +28,10 @@ class EvalResult:
     scores: list[ActionScore]
     method: str = "moveint"
     deviation: str = ""  # how the run departs from the published setup (config.json)
+
+    def paper_note(self) -> str:
+        """Why the paper's values do not compare with this result ("" when they do)."""
+        return paper_note(self.dataset, self.split, {s.action: s.trajectories for s in self.scores})
 
     def to_dict(self) -> dict:
         return {"run": self.run, "method": self.method, "dataset": self.dataset,
@@ -63,6 +67,11 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
     return result
 
 
+def _paper(result: EvalResult, action: str) -> tuple[float, float] | None:
+    """The paper's (mean, std) to show beside ``result``: None unless the split is comparable."""
+    return None if result.paper_note() else paper_value(result.dataset, action, result.method)
+
+
 def save_result(result: EvalResult, stem: Path) -> None:
     ck.save_json(stem.with_suffix(".json"), result.to_dict())
     with open(stem.with_suffix(".csv"), "w", newline="") as f:
@@ -70,20 +79,28 @@ def save_result(result: EvalResult, stem: Path) -> None:
         w.writerow(["dataset", "split", "action", "mean", "std", "windows", "trajectories",
                     "paper_mean", "paper_std", "unit"])
         for s in result.scores:
-            p = paper_value(result.dataset, s.action, result.method) or (None, None)
+            p = _paper(result, s.action) or (None, None)
             w.writerow([result.dataset, result.split, s.action, f"{s.mean:.6g}", f"{s.std:.6g}",
                         s.windows, s.trajectories, p[0], p[1], result.unit])
 
 
 def format_table(result: EvalResult) -> str:
-    lines = [f"{result.dataset} [{result.split}] {result.method}: Table II measure ({result.unit})",
-             f"{'action':<20}{'ours mean ± std':>22}{'paper':>20}{'ratio':>8}{'windows':>9}"]
-    for s in result.scores:
-        p = paper_value(result.dataset, s.action, result.method)
-        paper = f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
-        ratio = f"{s.mean / p[0]:.2f}" if p else "-"
-        lines.append(f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
-                     f"{s.windows:>9}")
+    # The unit is not put in parentheses: it may hold its own, e.g. "x100 (paper's 'cm')".
+    note = result.paper_note()
+    lines = [f"{result.dataset} [{result.split}] {result.method}: Table II measure; unit "
+             f"{result.unit}"]
+    if note:  # the columns would put non-comparable numbers side by side
+        lines.append(f"{'action':<20}{'ours mean ± std':>22}{'windows':>9}")
+        lines += [f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{s.windows:>9}" for s in result.scores]
+        lines.append(note)
+    else:
+        lines.append(f"{'action':<20}{'ours mean ± std':>22}{'paper':>20}{'ratio':>8}{'windows':>9}")
+        for s in result.scores:
+            p = paper_value(result.dataset, s.action, result.method)
+            paper = f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
+            ratio = f"{s.mean / p[0]:.2f}" if p else "-"
+            lines.append(f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
+                         f"{s.windows:>9}")
     if result.deviation:
         lines.append(f"deviation from the published setup: {result.deviation}")
     return "\n".join(lines)

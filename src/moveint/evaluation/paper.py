@@ -6,6 +6,8 @@ rows are rad^2 (the paper's "rad").
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 METHODS = ("mild", "buetepage", "moveint")
 
 _W, _H, _R, _P = "wave", "handshake", "rocket", "parachute"
@@ -64,3 +66,40 @@ ORIGINAL_FROM_SCRATCH: dict[str, dict[str, float]] = {
     "nuisi-hhi": {_W: 0.504, _H: 0.205, _R: 1.124, _P: 0.716},
     "buetepage-yumi": {_W: 0.343, _H: 0.099, _R: 0.206, _P: 0.186},
 }
+
+
+def _four(*n: int) -> dict[str, int]:
+    return dict(zip((_W, _H, _R, _P), n, strict=True))
+
+
+# Trajectories per action of the published files (PROTOCOL.md §1, index ranges): Table II was
+# measured on these test splits, so its values only compare with a run scored on the same ones.
+PUBLISHED_COUNTS: dict[str, dict[str, dict[str, int]]] = {
+    "nuisi-hhi": {"train": _four(9, 8, 9, 7), "test": _four(3, 3, 3, 2)},
+    "buetepage-yumi": {"train": _four(8, 8, 8, 8), "test": _four(2, 2, 2, 3)},
+    "buetepage-hhi": {"train": _four(24, 30, 56, 39), "test": _four(7, 8, 14, 10)},
+    "handover-hhi": {"train": {"bimanual": 105, "unimanual": 63},
+                     "test": {"bimanual": 12, "unimanual": 12}},
+}
+PUBLISHED_COUNTS["nuisi-pepper"] = PUBLISHED_COUNTS["nuisi-hhi"]  # the same recordings
+PUBLISHED_COUNTS["buetepage-pepper"] = PUBLISHED_COUNTS["buetepage-hhi"]
+
+
+def paper_note(dataset: str, split: str, counts: Mapping[str, int]) -> str:
+    """Why the paper's values (Table II, original code) do not compare with a result, or "".
+
+    ``counts``: trajectories per action of the evaluated split. "" also when the paper has no
+    value for ``dataset`` (nothing is shown, so nothing needs explaining).
+    """
+    if dataset not in TABLE2:
+        return ""
+    if split != "test":
+        return (f"paper values omitted: Table II is measured on the test split, this is the "
+                f"'{split}' split")
+    published = PUBLISHED_COUNTS.get(dataset, {}).get("test")
+    if published is not None and dict(counts) != published:
+        got = ", ".join(f"{a} {counts.get(a, 0)}" for a in published)
+        want = ", ".join(f"{a} {n}" for a, n in published.items())
+        return (f"paper values omitted: the evaluated test split has {got} trajectories per action, "
+                f"the published file {want} (PROTOCOL.md §1); it is not the published data")
+    return ""

@@ -84,7 +84,8 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
         "report", parents=[data_dir_parent],
         help="one self-contained HTML page: Table II vs the paper, training curves, figures",
         description="Write one HTML file (images embedded) with the Table II measure per action "
-                    "of each run beside the paper's value, a summary across runs of one dataset, "
+                    "of each run beside the paper's value, a summary across the seeds of one "
+                    "setting (runs of other settings or of the same seed are not pooled), "
                     "the training curves and one Fig. 4 figure per action.")
     rp.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     rp.add_argument("--out", "-o", default="report.html")

@@ -21,10 +21,10 @@ from PIL import Image
 
 import moveint
 from moveint.datasets import InteractionDataset
-from moveint.errors import MoveintError
+from moveint.errors import CheckpointError, MoveintError
 from moveint.evaluation.evaluate import EvalResult, score
 from moveint.evaluation.paper import paper_value
-from moveint.evaluation.reproduce import SeedSummary, summarise
+from moveint.evaluation.reproduce import SeedSummary, _check_reusable, summarise
 from moveint.training.methods import load_predictor
 from moveint.viz.data import from_prediction, load_split, resolve_data_dir
 from moveint.viz.figures import figure_for, plot_training_curves
@@ -132,40 +132,139 @@ def _cls(ours: float, paper: float | None) -> str:
     return ' class="better"' if ours <= paper else ' class="worse"'
 
 
+def _note(text: str) -> str:
+    return f"<p class='note'>{html.escape(text)}</p>" if text else ""
+
+
 def _run_table(r: EvalResult) -> str:
+    # Paper columns only where they compare: the published test split (EvalResult.paper_note).
+    note = r.paper_note()
     rows = []
     for s in r.scores:
+        cells = f"<tr><td>{html.escape(s.action)}</td><td>{s.trajectories}</td><td>{s.windows}</td>"
+        if note:
+            rows.append(cells + f"<td>{_pm(s.mean, s.std)}</td></tr>")
+            continue
         p = paper_value(r.dataset, s.action, r.method)
-        rows.append(f"<tr><td>{html.escape(s.action)}</td><td>{s.trajectories}</td><td>{s.windows}</td>"
-                    f"<td{_cls(s.mean, p[0] if p else None)}>{_pm(s.mean, s.std)}</td>"
+        rows.append(cells + f"<td{_cls(s.mean, p[0] if p else None)}>{_pm(s.mean, s.std)}</td>"
                     f"<td>{_pm(*p) if p else '–'}</td><td>{_ratio(s.mean, p[0] if p else None)}</td></tr>")
-    return ("<table><tr><th>action</th><th>trajectories</th><th>windows</th>"
-            f"<th>ours: mean ± std ({html.escape(r.unit)})</th><th>paper Table II ({html.escape(r.method)})"
-            "</th><th>ours / paper</th></tr>" + "".join(rows) + "</table>")
+    head = "<table><tr><th>action</th><th>trajectories</th><th>windows</th><th>ours: mean ± std</th>"
+    if not note:
+        head += f"<th>paper Table II ({html.escape(r.method)})</th><th>ours / paper</th>"
+    return head + "</tr>" + "".join(rows) + "</table>" + _note(note)
 
 
 def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
     r0 = results[0]
+    note = next((n for n in (r.paper_note() for r in results) if n), "")
     out = []
     for s in rows:
-        p = paper_value(r0.dataset, s.action, r0.method)
         per = " ".join(f"{v:.3f}" for v in s.per_seed)
-        out.append(f"<tr><td>{html.escape(s.action)}</td><td{_cls(s.mean, s.paper)}>{_pm(s.mean, s.std)}</td>"
+        cells = f"<tr><td>{html.escape(s.action)}</td>"
+        if note:
+            out.append(cells + f"<td>{_pm(s.mean, s.std)}</td><td>{per}</td></tr>")
+            continue
+        p = paper_value(r0.dataset, s.action, r0.method)
+        out.append(cells + f"<td{_cls(s.mean, s.paper)}>{_pm(s.mean, s.std)}</td>"
                    f"<td>{per}</td><td>{_pm(*p) if p else '–'}</td><td>{_ratio(s.mean, s.paper)}</td>"
                    f"<td>{_pm(s.original)}</td><td>{_ratio(s.mean, s.original)}</td></tr>")
-    return ("<table><tr><th>action</th><th>ours: mean ± std across runs</th><th>per-run means</th>"
-            "<th>paper Table II</th><th>ours / paper</th><th>original code, from scratch</th>"
-            "<th>ours / original</th></tr>" + "".join(out) + "</table>")
+    head = "<table><tr><th>action</th><th>ours: mean ± std across seeds</th><th>per-seed means</th>"
+    if not note:
+        head += ("<th>paper Table II</th><th>ours / paper</th><th>original code, from scratch</th>"
+                 "<th>ours / original</th>")
+    return head + "</tr>" + "".join(out) + "</table>" + _note(note)
 
 
-def _describe(cfg: dict) -> str:
+# Where and how fast a run was trained, not what was trained: runs differing only here pool.
+_EXECUTION_ONLY = ("seed", "device", "num_threads", "gru_backend")
+
+
+def _seed(rep: RunReport) -> object:
+    return (rep.config.get("train") or {}).get("seed")
+
+
+def _not_poolable(rep: RunReport, ref: RunReport) -> str:
+    """Why ``rep`` is not another seed of ``ref``'s setting, or "" if it is.
+
+    Training settings are compared by ``reproduce``'s rule for re-using a run (a key counts only
+    where both configs store it), so `moveint report` pools exactly what `moveint reproduce` would.
+    """
+    a, b = rep.config, ref.config
+    if (rep.result.dataset, rep.result.method) != (ref.result.dataset, ref.result.method):
+        return "another dataset or method"
+    sha_a, sha_b = (a.get("data") or {}).get("sha256"), (b.get("data") or {}).get("sha256")
+    if sha_a and sha_b and sha_a != sha_b:
+        return "another data file (sha256)"
+    ma, mb = a.get("model") or {}, b.get("model") or {}
+    model = sorted(k for k in ma.keys() & mb.keys() if ma[k] != mb[k])
+    if model:
+        return ("other model settings (this run's vs that one's): "
+                + ", ".join(f"{k} {ma[k]} vs {mb[k]}" for k in model))
+    ta = a.get("train") or {}
+    want = {k: v for k, v in (b.get("train") or {}).items() if k not in _EXECUTION_ONLY}
+    try:  # its own seed and epochs as defaults; ``want`` (the reference's) overrides the epochs
+        _check_reusable(rep.run, _seed(rep), ta.get("epochs"), want)
+    except CheckpointError as exc:  # name the differing settings in the report's own words
+        diff = sorted(k for k in want if k in ta and ta[k] != want[k])
+        return ("other training settings (this run's vs that one's): "
+                + ", ".join(f"{k} {ta[k]} vs {want[k]}" for k in diff)
+                if diff else str(exc))
+    if _seed(rep) is None or _seed(ref) is None:
+        return "no training seed in config.json (an imported checkpoint?), so not a known other seed"
+    return ""
+
+
+def _same_run(run: Path) -> Path:
+    return Path(run).resolve()
+
+
+def _unique(reports: Sequence[RunReport]) -> list[RunReport]:
+    """The first report of each run directory, in order."""
+    out: dict[Path, RunReport] = {}
+    for rep in reports:
+        out.setdefault(_same_run(rep.run), rep)
+    return list(out.values())
+
+
+def group_runs(reports: Sequence[RunReport]) -> tuple[list[list[RunReport]], list[str]]:
+    """Runs that are seeds of one setting, grouped; and one note per run that was not pooled.
+
+    A run directory counts once (paths resolved), and a group never holds a seed twice: two runs
+    of one seed are a copy or a re-run, not two samples of the seed distribution.
+    """
+    groups: list[list[RunReport]] = []
+    notes: list[str] = []
+    seen: dict[Path, RunReport] = {}
+    for rep in reports:
+        where = _same_run(rep.run)
+        if where in seen:
+            notes.append(f"{seen[where].run} was given more than once; counted once")
+            continue
+        seen[where] = rep
+        reasons = []
+        for g in groups:
+            why = _not_poolable(rep, g[0])
+            if not why and any(_seed(o) == _seed(rep) for o in g):
+                why = f"same seed {_seed(rep)} as {next(o.run for o in g if _seed(o) == _seed(rep))}"
+            if not why:
+                g.append(rep)
+                break
+            if (rep.result.dataset, rep.result.method) == (g[0].result.dataset, g[0].result.method):
+                reasons.append(f"not pooled with {g[0].run}: {why}")
+        else:
+            groups.append([rep])
+            notes += [f"{rep.run} {r}" for r in reasons]
+    return groups, notes
+
+
+def _describe(cfg: dict, seed: bool = True) -> str:
     train = cfg.get("train", {})
     bits = [f"method <b>{html.escape(str(cfg.get('method', 'moveint')))}</b>",
             f"dataset <b>{html.escape(str(cfg.get('dataset')))}</b>"]
     for k in ("epochs", "seed", "lr", "lr_schedule"):
-        if k in train:
+        if k in train and (seed or k != "seed"):
             bits.append(f"{k} {html.escape(str(train[k]))}")
-    if "refit" in cfg:
+    if "refit" in cfg and seed:  # the refit's epoch count is chosen per seed
         bits.append(f"refit on all training trajectories for {cfg['refit'].get('epochs')} epochs "
                     "(chosen on the validation split)")
     model = cfg.get("model", {})
@@ -189,24 +288,29 @@ def render_html(reports: list[RunReport], title: str = "moveint report") -> str:
              "per action; Cartesian rows ×100 = the paper's 'cm', joint angles in rad²). "
              "Paper values: the MoVEInt paper's Table II for the run's method. Green: at or below the "
              "paper, red: above.</p>"]
-    groups: dict[tuple[str, str], list[RunReport]] = {}
-    for rep in reports:
-        groups.setdefault((rep.result.dataset, rep.result.method), []).append(rep)
-    multi = {k: g for k, g in groups.items() if len(g) > 1}
-    if multi:
+    groups, notes = group_runs(reports)
+    multi = [g for g in groups if len(g) > 1]
+    if multi or notes:
         parts.append("<h2>Across runs (seeds)</h2>")
-        for (dataset, method), g in multi.items():
-            results = [r.result for r in g]
-            parts.append(f"<h3>{html.escape(dataset)} · {html.escape(method)} — {len(g)} runs, mean ± "
-                         f"std (population) of the per-run means ({html.escape(results[0].unit)})</h3>")
-            parts.append(_seed_table(summarise(results), results))
-            parts.append("<p class='meta'>runs: " + ", ".join(html.escape(str(r.run)) for r in g) + "</p>")
-    for rep in reports:
+        parts.append("<p class='meta'>Runs are pooled only when they are different seeds of one "
+                     "setting: same dataset, data file, method, model and training settings.</p>")
+    for g in multi:
+        results = [r.result for r in g]
+        r0 = results[0]
+        parts.append(f"<h3>{html.escape(r0.dataset)} · {html.escape(r0.method)} — {len(g)} seeds "
+                     f"({', '.join(html.escape(str(_seed(r))) for r in g)}), mean ± std (population) "
+                     f"of the per-seed means; unit {html.escape(r0.unit)}</h3>")
+        parts.append(f"<p class='meta'>{_describe(g[0].config, seed=False)}</p>")
+        parts.append(_seed_table(summarise(results), results))
+        parts.append("<p class='meta'>runs: " + ", ".join(html.escape(str(r.run)) for r in g) + "</p>")
+    parts += [_note(n) for n in notes]
+    for rep in _unique(reports):
         r = rep.result
         parts.append(f"<h2>{html.escape(r.dataset)} · {html.escape(r.method)} — "
                      f"{html.escape(str(rep.run))}</h2>")
         parts.append(f"<p class='meta'>{_describe(rep.config)}</p>")
-        parts.append(f"<h3>Table II measure per action ({html.escape(r.split)} split)</h3>")
+        parts.append(f"<h3>Table II measure per action ({html.escape(r.split)} split); unit "
+                     f"{html.escape(r.unit)}</h3>")
         parts.append(_run_table(r))
         parts.append("<h3>Training curves</h3>")
         if rep.curves_png is not None:
@@ -238,7 +342,13 @@ def write_report(runs: Sequence[str | os.PathLike], out: str | os.PathLike = "re
     if not runs:
         raise ValueError("write_report needs at least one run directory")
     cache: dict = {}
-    reports = [analyse_run(r, split, data_dir, figures, dpi, partner_distance, cache) for r in runs]
+    done: dict[Path, RunReport] = {}  # a directory given twice is analysed once, shown once
+    reports = []
+    for r in runs:
+        key = _same_run(Path(r))
+        if key not in done:
+            done[key] = analyse_run(r, split, data_dir, figures, dpi, partner_distance, cache)
+        reports.append(done[key])
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
