@@ -9,6 +9,10 @@ from pathlib import Path
 
 from moveint.errors import ConfigError, MoveintError
 
+DESCRIPTION = ("moveint: learn reactive human-robot interaction policies (MoVEInt and baselines), "
+               "reproduce Table II, run a policy in a control loop. `moveint COMMAND --help` "
+               "for each command.")
+
 
 def _data_list(args: argparse.Namespace) -> None:
     from moveint.datasets import registry
@@ -34,8 +38,9 @@ def _data_info(args: argparse.Namespace) -> None:
               f"{min(lengths)}-{max(lengths)} frames (median {int(sorted(lengths)[len(lengths)//2])})")
         print(f"  {'action':<20}{'trajectories':>13}{'windows':>9}{'frames':>12}")
         for a, row in ds.per_action().items():
+            frames = f"{row['min_len']}-{row['max_len']}"
             print(f"  {a} {info.action_names[a]:<18}{row['trajectories']:>13}{row['windows']:>9}"
-                  f"{row['min_len']:>7}-{row['max_len']:<4}")
+                  f"{frames:>12}")
     assert first is not None
     info = first
     print(f"name: {info.name} - {info.description}")
@@ -195,7 +200,7 @@ def _cross_validate(args: argparse.Namespace) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="moveint", description=__doc__)
+    p = argparse.ArgumentParser(prog="moveint", description=DESCRIPTION)
     sub = p.add_subparsers(dest="command", required=True)
     data_dir = argparse.ArgumentParser(add_help=False)
     data_dir.add_argument("--data-dir", default=None,
@@ -258,7 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     cp = sub.add_parser("compare", parents=[data_dir],
                         help="Table II rows of every method for one dataset")
     cp.add_argument("--dataset", required=True, help=DATASET_HELP)
-    cp.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS))
+    cp.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
+                    help=f"any of {', '.join(DEFAULT_METHODS)} (default: all)")
     cp.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     cp.add_argument("--epochs", type=int, default=400)
     cp.add_argument("--out", default="runs", help="root of the run directories")
@@ -303,8 +309,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"moveint: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("moveint: interrupted; a training run resumes with `moveint train --resume RUN_DIR`",
-              file=sys.stderr)
+        run = getattr(args, "resume", None) or getattr(args, "out", None)
+        if args.func is _train and run:
+            print(f"moveint: interrupted; resume with `moveint train --resume {run}`", file=sys.stderr)
+        else:
+            print("moveint: interrupted; a training run resumes with `moveint train --resume "
+                  "RUN_DIR`", file=sys.stderr)
         return 130
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early: not an error
         sys.stdout = None  # no flush at exit into the closed pipe

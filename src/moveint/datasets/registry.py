@@ -199,12 +199,14 @@ def load_for_run(config: dict, split: str, data_dir: str | os.PathLike | None = 
                         "demonstrations file, moved).")
     ds = load(str(source), split, data_dir)
     if ds.name != trained:
-        raise _other_dataset(run, trained, f"{ds.name}' ('{source}")
+        raise _other_dataset(run, trained, ds.name, source)
     return ds
 
 
-def _other_dataset(run: str | os.PathLike, trained: str, given: str) -> CheckpointError:
-    return CheckpointError(f"{run} was trained on '{trained}', not '{given}': its inputs and "
+def _other_dataset(run: str | os.PathLike, trained: str, given: str,
+                   source: str | os.PathLike | None = None) -> CheckpointError:
+    where = f" (from {source})" if source is not None else ""
+    return CheckpointError(f"{run} was trained on '{trained}', not '{given}'{where}: its inputs and "
                            "targets mean different things; use its own dataset or train a "
                            "model for this one")
 
