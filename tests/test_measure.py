@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from moveint.datasets import formats
 from moveint.evaluation.evaluate import EvalResult, format_table, save_result
 from moveint.evaluation.measure import ActionScore, mean_of_actions, pool_by_action, window_errors
-from moveint.evaluation.paper import PUBLISHED_COUNTS, paper_note
+from moveint.evaluation.paper import paper_note, published_counts
 
 
 def test_cartesian_window_error_hand_computed():
@@ -88,10 +87,32 @@ def test_unit_is_not_nested_in_parentheses():
     assert "(x100 (" not in table
 
 
-def test_published_counts_match_the_readers_index_ranges():
-    # PROTOCOL.md §1 is implemented twice: the readers' action ranges and the paper's counts
-    for dataset, folder in (("buetepage-hhi", "buetepage"), ("buetepage-pepper", "buetepage"),
-                            ("buetepage-yumi", "buetepage_hr"), ("handover-hhi", "alap")):
-        for split, ends in formats.RANGES[folder].items():
-            counts = np.diff((0, *ends)).tolist()
-            assert list(PUBLISHED_COUNTS[dataset][split].values()) == counts, (dataset, split)
+def test_published_counts(data_dir):
+    """PROTOCOL.md §1's index ranges, checked against the labels of the shipped NuiSI file."""
+    import moveint.datasets as mds
+
+    for split in ("train", "test"):
+        ds = mds.load("nuisi-pepper", split, data_dir)
+        got = {ds.info.action_names[a]: r["trajectories"] for a, r in ds.per_action().items()}
+        assert published_counts("nuisi-pepper", split) == got == published_counts("nuisi-hhi", split)
+    assert published_counts("buetepage-hhi", "test") == {"wave": 7, "handshake": 8, "rocket": 14,
+                                                         "parachute": 10}
+    assert published_counts("handover-hhi", "train") == {"bimanual": 105, "unimanual": 63}
+    assert published_counts("synthetic", "test") is None
+
+
+def test_reproduce_and_compare_tables_omit_paper_values_for_other_files():
+    from moveint.evaluation.compare import Comparison, format_markdown, format_text
+    from moveint.evaluation.reproduce import format_summary, summarise
+
+    for counts, shown in (((3, 3, 3, 2), True), ((3, 3, 3, 1), False)):
+        results = [_result(counts=counts), _result(counts=counts)]
+        rows = summarise(results)
+        assert (rows[0].paper == 0.044 and rows[0].original == 0.045) is shown
+        text = format_summary("nuisi-pepper", "rad^2", [0, 1], rows, note=results[0].paper_note())
+        assert ("0.044" in text) is shown and ("not the published data" in text) is not shown
+        comp = Comparison("nuisi-pepper", "rad^2", [0, 1], {"moveint": rows}, {},
+                          results[0].paper_note())
+        for table in (format_text(comp), format_markdown(comp)):
+            assert (PAPER_WAVE in table) is shown and ("not the published data" in table) is not shown
+    assert "(x100 (" not in format_summary("nuisi-hhi", "x100 (paper's 'cm')", [0], rows)

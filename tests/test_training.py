@@ -187,7 +187,7 @@ def test_cli_unfinished_run_resume_flags_and_bad_settings(tmp_path, monkeypatch,
     assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "3",
                  "--no-eval"]) == 130
     monkeypatch.setattr(trainer, "validation_error", real)
-    capsys.readouterr()
+    assert f"resume with `moveint train --resume {run}`" in capsys.readouterr().err
     assert main(["evaluate", str(run)]) == 0
     err = capsys.readouterr().err
     assert f"{run} stopped after epoch 1 of 3" in err and f"moveint train --resume {run}" in err

@@ -153,7 +153,7 @@ def _reproduce(args: argparse.Namespace) -> None:
           f"{Path(args.out) / name}")
     results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,
                               args.jobs, device=args.device, refit=args.refit)
-    print(format_summary(name, results[0].unit, args.seeds, rows))
+    print(format_summary(name, results[0].unit, args.seeds, rows, note=results[0].paper_note()))
 
 
 def _compare(args: argparse.Namespace) -> None:

@@ -19,8 +19,11 @@ from moveint.datasets.transforms import resample, with_velocity
 from moveint.datasets.windowing import WINDOW
 from moveint.errors import DataError
 
-# Upstream index ranges per action (PROTOCOL.md §1): trajectories are sorted by action.
+# Upstream index ranges per action (PROTOCOL.md §1): trajectories are sorted by action. NuiSI
+# files carry one label per trajectory, which the reader uses; its ranges are kept as the
+# published counts (evaluation.paper.published_counts).
 RANGES = {
+    "nuisi": {"train": (9, 17, 26, 33), "test": (3, 6, 9, 11)},
     "buetepage": {"train": (24, 54, 110, 149), "test": (7, 15, 29, 39)},
     "buetepage_hr": {"train": (8, 16, 24, 32), "test": (2, 4, 6, 9)},
     "alap": {"train": (105, 168), "test": (12, 24)},

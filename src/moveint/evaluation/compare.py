@@ -29,10 +29,11 @@ class Comparison:
     seeds: list[int]
     rows: dict[str, list[SeedSummary]]  # method -> per action
     notes: dict[str, str]  # method -> deviations from the published setup
+    paper_note: str = ""  # why the paper's values are not shown ("" when they are)
 
     def to_dict(self) -> dict:
         return {"dataset": self.dataset, "unit": self.unit, "seeds": self.seeds,
-                "notes": self.notes,
+                "notes": self.notes, "paper_note": self.paper_note,
                 "methods": {m: [asdict(r) for r in rows] for m, rows in self.rows.items()}}
 
 
@@ -48,7 +49,7 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     methods = list(methods or DEFAULT_METHODS)
     seeds = list(seeds if seeds is not None else [0, 1, 2])
     info = dataset_info(dataset)
-    rows, notes = {}, {}
+    rows, notes, paper_omitted = {}, {}, ""
     first_error: MoveintError | None = None
     for m in methods:
         log(f"[{m}]")
@@ -60,48 +61,56 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
             notes[m], first_error = f"not compared: {exc}", first_error or exc
             continue
         rows[m] = summary
+        paper_omitted = paper_omitted or results[0].paper_note()
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
         if dev:
             notes[m] = "; ".join(sorted(dev))
     if not rows:
         raise first_error
-    return Comparison(info.name, info.error_unit, seeds, rows, notes)
+    return Comparison(info.name, info.error_unit, seeds, rows, notes, paper_omitted)
 
 
 def _cell(r: SeedSummary) -> str:
     return f"{r.mean:.3f} ± {r.std:.3f}"
 
 
-def _paper(dataset: str, action: str, method: str) -> str:
-    p = paper_value(dataset, action, method)
+def _paper_value(c: Comparison, action: str, method: str) -> tuple[float, float] | None:
+    return None if c.paper_note else paper_value(c.dataset, action, method)
+
+
+def _paper(c: Comparison, action: str, method: str) -> str:
+    p = _paper_value(c, action, method)
     return f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
 
 
 def format_text(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
-    lines = [f"Table II, {c.dataset} ({c.unit}); test split; mean ± std across seeds "
+    lines = [f"Table II, {c.dataset}; unit {c.unit}; test split; mean ± std across seeds "
              f"{' '.join(map(str, c.seeds))} of the per-seed means; [paper]"]
     head = f"{'action':<20}" + "".join(f"{PAPER_NAMES.get(m, m):>34}" for m in c.rows)
     lines.append(head)
     for i, a in enumerate(actions):
-        cells = "".join(f"{_cell(rows[i]) + ' [' + _paper(c.dataset, a, m) + ']':>34}"
+        cells = "".join(f"{_cell(rows[i]) + ' [' + _paper(c, a, m) + ']':>34}"
                         for m, rows in c.rows.items())
         lines.append(f"{a:<20}{cells}")
     for m, n in c.notes.items():
         lines.append(f"note ({m}): {n}")
+    if c.paper_note:
+        lines.append(c.paper_note)
     return "\n".join(lines)
 
 
 def format_markdown(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
     ms = list(c.rows)
-    out = [f"**{c.dataset}** ({c.unit}), seeds {', '.join(map(str, c.seeds))}: ours (paper)", "",
+    out = [f"**{c.dataset}**, unit {c.unit}, seeds {', '.join(map(str, c.seeds))}: ours (paper)", "",
            "| action | " + " | ".join(PAPER_NAMES.get(m, m) for m in ms) + " |",
            "|---|" + "---|" * len(ms)]
     for i, a in enumerate(actions):
-        out.append(f"| {a} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c.dataset, a, m)})"
+        out.append(f"| {a} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c, a, m)})"
                                             for m in ms) + " |")
-    out += [""] + [f"- {m}: {n}" for m, n in c.notes.items()]
+    out += [""] + [f"- {m}: {n}" for m, n in c.notes.items()] + ([f"- {c.paper_note}"]
+                                                                 if c.paper_note else [])
     return "\n".join(out) + "\n"
 
 
@@ -138,7 +147,7 @@ def save(c: Comparison, stem: str | os.PathLike) -> list[Path]:
                     "paper_std", "unit"])
         for m, rows in c.rows.items():
             for r in rows:
-                p = paper_value(c.dataset, r.action, m) or (None, None)
+                p = _paper_value(c, r.action, m) or (None, None)
                 w.writerow([c.dataset, m, r.action, f"{r.mean:.6g}", f"{r.std:.6g}",
                             " ".join(f"{v:.6g}" for v in r.per_seed), p[0], p[1], c.unit])
     paths[2].write_text(format_markdown(c))

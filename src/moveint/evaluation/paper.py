@@ -7,6 +7,11 @@ rows are rad^2 (the paper's "rad").
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from moveint.datasets import formats, registry
 
 METHODS = ("mild", "buetepage", "moveint")
 
@@ -68,21 +73,17 @@ ORIGINAL_FROM_SCRATCH: dict[str, dict[str, float]] = {
 }
 
 
-def _four(*n: int) -> dict[str, int]:
-    return dict(zip((_W, _H, _R, _P), n, strict=True))
-
-
-# Trajectories per action of the published files (PROTOCOL.md §1, index ranges): Table II was
-# measured on these test splits, so its values only compare with a run scored on the same ones.
-PUBLISHED_COUNTS: dict[str, dict[str, dict[str, int]]] = {
-    "nuisi-hhi": {"train": _four(9, 8, 9, 7), "test": _four(3, 3, 3, 2)},
-    "buetepage-yumi": {"train": _four(8, 8, 8, 8), "test": _four(2, 2, 2, 3)},
-    "buetepage-hhi": {"train": _four(24, 30, 56, 39), "test": _four(7, 8, 14, 10)},
-    "handover-hhi": {"train": {"bimanual": 105, "unimanual": 63},
-                     "test": {"bimanual": 12, "unimanual": 12}},
-}
-PUBLISHED_COUNTS["nuisi-pepper"] = PUBLISHED_COUNTS["nuisi-hhi"]  # the same recordings
-PUBLISHED_COUNTS["buetepage-pepper"] = PUBLISHED_COUNTS["buetepage-hhi"]
+def published_counts(dataset: str, split: str) -> dict[str, int] | None:
+    """Trajectories per action of ``split`` in the published file of ``dataset`` (PROTOCOL.md §1
+    index ranges, ``formats.RANGES``), or None for a dataset without one. Table II was measured
+    on these test splits, so its values only compare with a run scored on the same ones."""
+    if dataset not in registry.names():
+        return None
+    info = registry.info(dataset)
+    ends = formats.RANGES.get(Path(info.file or "").parent.name, {}).get(split)
+    if ends is None:
+        return None
+    return dict(zip(info.action_names, np.diff((0, *ends)).tolist(), strict=True))
 
 
 def paper_note(dataset: str, split: str, counts: Mapping[str, int]) -> str:
@@ -96,7 +97,7 @@ def paper_note(dataset: str, split: str, counts: Mapping[str, int]) -> str:
     if split != "test":
         return (f"paper values omitted: Table II is measured on the test split, this is the "
                 f"'{split}' split")
-    published = PUBLISHED_COUNTS.get(dataset, {}).get("test")
+    published = published_counts(dataset, "test")
     if published is not None and dict(counts) != published:
         got = ", ".join(f"{a} {counts.get(a, 0)}" for a in published)
         want = ", ".join(f"{a} {n}" for a, n in published.items())

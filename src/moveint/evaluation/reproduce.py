@@ -46,7 +46,9 @@ def _fit_one(method: str, dataset: str, run: str, seed: int, epochs: int,
     return run
 
 
-def _check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any]) -> None:
+def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any]) -> None:
+    """Raise unless ``run`` was trained with ``seed``, ``epochs`` and the settings ``kw`` (those
+    it records): the rule for re-using a run as one seed of a setting."""
     saved = ck.load_json(run / ck.CONFIG).get("train", {})
     want = {"seed": seed, "epochs": epochs, **kw}
     diff = {k: (saved.get(k), v) for k, v in want.items() if k in saved and saved[k] != v}
@@ -63,7 +65,7 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
     todo = []
     for seed, run in zip(seeds, runs, strict=True):
         if (run / ck.CONFIG).exists():
-            _check_reusable(run, seed, epochs, kw)
+            check_reusable(run, seed, epochs, kw)
             if _is_finished(run):
                 log(f"  {method} seed {seed}: re-using finished run {run}")
                 continue
@@ -80,22 +82,26 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
 
 
 def summarise(results: list[EvalResult]) -> list[SeedSummary]:
+    """Per action: mean ± std across the runs of the per-run means, beside the paper's value and
+    the original code's (none when the split is not the published test split)."""
     dataset, method = results[0].dataset, results[0].method
     actions = [s.action for s in results[0].scores]
+    published = not results[0].paper_note()
     out = []
     for a in actions:
         vals = [next(s.mean for s in r.scores if s.action == a) for r in results]
-        p = paper_value(dataset, a, method)
-        orig = ORIGINAL_FROM_SCRATCH.get(dataset, {}).get(a) if method == "moveint" else None
+        p = paper_value(dataset, a, method) if published else None
+        orig = (ORIGINAL_FROM_SCRATCH.get(dataset, {}).get(a)
+                if method == "moveint" and published else None)
         out.append(SeedSummary(a, float(np.mean(vals)), float(np.std(vals)), vals,
                                p[0] if p else None, orig))
     return out
 
 
 def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSummary],
-                   method: str = "moveint") -> str:
+                   method: str = "moveint", note: str = "") -> str:
     head = (f"{dataset}: {method}, test split, seeds {' '.join(map(str, seeds))} - mean ± std "
-            f"across seeds of the per-seed means ({unit})")
+            f"across seeds of the per-seed means; unit {unit}")
     lines = [head, f"{'action':<20}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
                    f"{'orig. code':>12}{'ours/orig':>11}   per seed"]
     for r in rows:
@@ -106,6 +112,8 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
         seeds_s = " ".join(f"{v:.3f}" for v in r.per_seed)
         lines.append(f"{r.action:<20}{r.mean:>9.3f} ± {r.std:<6.3f}{paper:>9}{ratio:>12}"
                      f"{orig:>12}{oratio:>11}   {seeds_s}")
+    if note:
+        lines.append(note)
     return "\n".join(lines)
 
 

@@ -49,6 +49,8 @@ def _export(args: argparse.Namespace) -> None:
     path = export_onnx(args.run_dir, args.out, check=not args.no_check)
     print(f"wrote {path}: one reactive step (inputs window, h; outputs command, robot, alpha, "
           f"components, h_new){'' if args.no_check else '; onnxruntime matches PyTorch'}")
+    print("  command = the first predicted frame clamped to the joint limits (if the dataset has "
+          "them); smoothing, max_delta and gap filling are the caller's (docs/runtime.md)")
     print(f"use it: ReactivePolicy.from_run({str(args.run_dir)!r}, backend='onnx'"
           f"{'' if args.out is None else f', onnx_path={str(path)!r}'})")
     _warn_unfinished(args.run_dir)

@@ -49,11 +49,16 @@ class RateConvention:
     """How frames fed at ``input_rate`` become the model's ``[pos, vel]`` frames.
 
     * ``velocity_stage == "model"``: positions are resampled to ``model_rate`` (identity when the
-      rates are equal), velocity is their first difference there (exactly the training features).
+      rates are equal), velocity is their first difference there (the training features' recipe).
     * ``velocity_stage == "input"`` (HRI-Yumi): velocity is the first difference at
       ``input_rate`` times ``velocity_scale = input_rate / velocity_rate`` (per-frame units of
-      the 100 Hz recording), then ``[pos, vel]`` are resampled to ``model_rate``. Exact at
-      ``input_rate = 100``; at 20 Hz the scaled 20 Hz difference approximates it.
+      the 100 Hz recording), then ``[pos, vel]`` are resampled to ``model_rate``; at 20 Hz the
+      scaled 20 Hz difference approximates it.
+
+    Training resampled each whole recording of T frames with the step (T-1)/(floor(0.2 T)-1)
+    (about 5.06 input frames, PROTOCOL.md §2); a live stream cannot know T and uses the nominal
+    step (5 at 100 -> 20 Hz). Only a replay with ``offline_resample_step(T, ...)`` reproduces the
+    training features bit for bit (docs/runtime.md has the measured difference).
     """
 
     model_rate: float

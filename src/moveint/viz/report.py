@@ -24,7 +24,7 @@ from moveint.datasets import InteractionDataset
 from moveint.errors import CheckpointError, MoveintError
 from moveint.evaluation.evaluate import EvalResult, score
 from moveint.evaluation.paper import paper_value
-from moveint.evaluation.reproduce import SeedSummary, _check_reusable, summarise
+from moveint.evaluation.reproduce import SeedSummary, check_reusable, summarise
 from moveint.training.methods import load_predictor
 from moveint.viz.data import from_prediction, load_split, resolve_data_dir
 from moveint.viz.figures import figure_for, plot_training_curves
@@ -203,7 +203,7 @@ def _not_poolable(rep: RunReport, ref: RunReport) -> str:
     ta = a.get("train") or {}
     want = {k: v for k, v in (b.get("train") or {}).items() if k not in _EXECUTION_ONLY}
     try:  # its own seed and epochs as defaults; ``want`` (the reference's) overrides the epochs
-        _check_reusable(rep.run, _seed(rep), ta.get("epochs"), want)
+        check_reusable(rep.run, _seed(rep), ta.get("epochs"), want)
     except CheckpointError as exc:  # name the differing settings in the report's own words
         diff = sorted(k for k in want if k in ta and ta[k] != want[k])
         return ("other training settings (this run's vs that one's): "
