@@ -225,6 +225,11 @@ def test_handover_format(tmp_path):
     np.testing.assert_allclose(ds[0].robot, with_velocity(giver))
     np.testing.assert_allclose(ds[0].human[:, :18], train[1, 0][::4, cols].reshape(-1, 18))
     assert mds.load("handover-hhi", "test", tmp_path).per_action()[1]["trajectories"] == 12
+    # a subset (e.g. bimanual handovers only) loads when it says which handover is which
+    np.savez_compressed(tmp_path / "alap" / "traj_data.npz", train_data=train[:, :20],
+                        test_data=test[:, :3], train_labels=np.zeros(20), test_labels=np.zeros(3),
+                        joints=np.array(formats.HANDOVER_JOINTS))
+    assert list(mds.load("handover-hhi", "test", tmp_path).actions) == [0, 0, 0]
 
 
 def test_synthetic_is_embedded():

@@ -206,7 +206,8 @@ def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Tra
     if missing:
         raise DataError(f"{path}[joints]: missing {missing}; found {list(names)}")
     cols = [names.index(j) for j in HANDOVER_USED]
-    actions = _actions(RANGES["alap"][split], data.shape[1], f"{path}[{split}_data]")
+    actions = _actions(RANGES["alap"][split], data.shape[1], f"{path}[{split}_data]",
+                       arrays.get(f"{split}_labels"))  # a subset may add one id per handover
     out = []
     for i in range(data.shape[1]):
         where = f"{path}[{split}_data][:, {i}]"
