@@ -40,3 +40,26 @@ def data_dir() -> Path:
 def _isolated_cache(tmp_path_factory, monkeypatch):
     # Never let a test find (or write) files in the user's real cache directory.
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache")))
+
+
+@pytest.fixture
+def kill_training(monkeypatch):
+    """``kill_training(n)``: the next MoVEInt training is "killed" (KeyboardInterrupt) at its
+    n-th validation, i.e. in epoch n - 1 after n - 1 finished epochs; returns a function that
+    lets training run normally again."""
+    from moveint.training import trainer
+
+    real = trainer.validation_error
+
+    def arm(n: int):  # noqa: ANN202
+        calls = {"n": 0}
+
+        def dies(*a, **k):  # noqa: ANN002, ANN003, ANN202
+            calls["n"] += 1
+            if calls["n"] == n:
+                raise KeyboardInterrupt
+            return real(*a, **k)
+
+        monkeypatch.setattr(trainer, "validation_error", dies)
+        return lambda: monkeypatch.setattr(trainer, "validation_error", real)
+    return arm

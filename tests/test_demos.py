@@ -195,26 +195,16 @@ def test_train_evaluate_and_deploy_without_the_registry(tmp_path):
         evaluate(run, dataset="nuisi-pepper")
 
 
-def test_cli_resume_and_reproduce_on_a_demos_file(tmp_path, monkeypatch):
+def test_cli_resume_and_reproduce_on_a_demos_file(tmp_path, kill_training):
     import torch
-
-    from moveint.training import trainer
 
     path = _save(tmp_path / "d.npz")
     cfg = TrainConfig(epochs=3, seed=1)
     full = train(str(path), tmp_path / "full", config=cfg, progress=False, tensorboard=False)
-    real, calls = trainer.validation_error, {"n": 0}
-
-    def dies_in_epoch_two(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(trainer, "validation_error", dies_in_epoch_two)
+    revive = kill_training(2)
     with pytest.raises(KeyboardInterrupt):
         train(str(path), tmp_path / "cut", config=cfg, progress=False, tensorboard=False)
-    monkeypatch.setattr(trainer, "validation_error", real)
+    revive()
 
     def cli(*args: str) -> str:
         res = subprocess.run([sys.executable, "-m", "moveint.cli", *args], capture_output=True,

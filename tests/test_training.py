@@ -34,24 +34,15 @@ def test_fixed_seed_is_deterministic(tmp_path):
 
 
 @pytest.mark.parametrize("ema", [None, 0.99])
-def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch, ema):
+def test_resume_after_kill_matches_uninterrupted(tmp_path, kill_training, ema):
     cfg = TrainConfig(epochs=4, seed=1, refit=False, ema_decay=ema)
     full = train("synthetic", tmp_path / "full", config=cfg, progress=False, tensorboard=False)
 
-    real = trainer.validation_error
-    calls = {"n": 0}
-
-    def dies_in_epoch_three(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt  # the process is killed during epoch 2 (0-based)
-        return real(*a, **k)
-
-    monkeypatch.setattr(trainer, "validation_error", dies_in_epoch_three)
+    revive = kill_training(3)  # the process is killed during epoch 2 (0-based)
     with pytest.raises(KeyboardInterrupt):
         train("synthetic", tmp_path / "cut", config=cfg, progress=False, tensorboard=False)
     assert ck.load_state(tmp_path / "cut" / ck.STATE)["epoch"] == 1
-    monkeypatch.setattr(trainer, "validation_error", real)
+    revive()
     with pytest.raises(CheckpointError, match="--resume"):
         train("synthetic", tmp_path / "cut", config=cfg, progress=False)
     train("synthetic", tmp_path / "cut", resume=True, progress=False, tensorboard=False)
@@ -171,22 +162,13 @@ def test_initialise_from_another_run_copies_matching_weights(tmp_path):
         trainer.initialise_from(MoVEInt(MoVEIntConfig(45, 20)), src)
 
 
-def test_cli_unfinished_run_resume_flags_and_bad_settings(tmp_path, monkeypatch, capsys):
+def test_cli_unfinished_run_resume_flags_and_bad_settings(tmp_path, kill_training, capsys):
     """A stopped run says so where it is used; --resume refuses flags that would change it."""
-    real = trainer.validation_error
-    calls = {"n": 0}
-
-    def dies_in_epoch_two(*a, **k):
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt
-        return real(*a, **k)
-
-    monkeypatch.setattr(trainer, "validation_error", dies_in_epoch_two)
+    revive = kill_training(2)
     run = tmp_path / "cut"
     assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "3",
                  "--no-eval"]) == 130
-    monkeypatch.setattr(trainer, "validation_error", real)
+    revive()
     assert f"resume with `moveint train --resume {run}`" in capsys.readouterr().err
     assert main(["evaluate", str(run)]) == 0
     err = capsys.readouterr().err
