@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import tempfile
 import time
@@ -40,7 +41,10 @@ def timed_run(dataset: str, out: Path, cfg: TrainConfig, data_dir: str | None
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--dataset", default="nuisi-pepper")
-    p.add_argument("--data-dir", default=None)
+    # as the tests: --data-dir, else $MOVEINT_DATA_DIR, else ../shared/data next to the repository
+    shared = Path(__file__).resolve().parents[2] / "shared" / "data"
+    p.add_argument("--data-dir", default=None if os.environ.get("MOVEINT_DATA_DIR") or
+                   not shared.is_dir() else str(shared))
     p.add_argument("--epochs", type=int, default=400)
     p.add_argument("--probe-epochs", type=int, default=3)
     p.add_argument("--target", type=float, default=0.05)
