@@ -330,3 +330,98 @@ def test_short_recording_at_100hz_names_the_frames_it_needs(tmp_path):
                                         r"two windows .* record at least 50 frames"):
         mds.load("buetepage-hhi", "train", tmp_path)
     assert formats.min_frames(5, 0.2) == 50 and formats.min_frames(5) == 10
+
+
+# -- the file actually read: its sha256, checked against the published one and recorded -------
+
+PUBLISHED_SHA = {"nuisi-hhi": "ffc98d4b7006a02fc65791573d8a684cf0e80fa95032bfdd525dfdbf26a3a19b",
+                 "nuisi-pepper": "ffc98d4b7006a02fc65791573d8a684cf0e80fa95032bfdd525dfdbf26a3a19b",
+                 "buetepage-yumi": "08adeecdcae6ea83b141f4c1bd2c00bf980457d0688581e67611e70839fe2c80"}
+
+
+@pytest.mark.realdata
+def test_shipped_files_load_without_warning_and_record_their_sha256(data_dir):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the published files must not trip any check
+        for name, sha in PUBLISHED_SHA.items():
+            for split in registry.SPLITS:
+                ds = mds.load(name, split, data_dir)
+                assert ds.info.sha256 == sha
+                assert mds.data_record(ds.info) == {"file": ds.info.file, "sha256": sha,
+                                                    "published_sha256": sha}
+
+
+def test_changed_file_warns_and_runs_record_the_file_read(tmp_path, monkeypatch):
+    """A file at a registered path that is not the published one loads, with a warning naming
+    it, both hashes, the consequence and the fix; the hash is computed once per cached read."""
+    import hashlib
+
+    from moveint.datasets.download import sha256_of as real
+
+    calls = []
+    monkeypatch.setattr(registry, "sha256_of", lambda p: calls.append(p) or real(p), raising=False)
+    (tmp_path / "nuisi").mkdir()
+    path = _nuisi_like_file(tmp_path / "nuisi", [_walk(30), _walk(30, seed=1)], [_walk(30, seed=2)])
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    for name in ("nuisi-pepper", "nuisi-hhi"):
+        for split in registry.SPLITS:
+            with pytest.warns(UserWarning) as rec:
+                ds = mds.load(name, split, tmp_path)
+            msg = str(rec[0].message)
+            assert str(path) in msg and sha in msg and PUBLISHED_SHA[name] in msg
+            assert "not comparable with the paper" in msg and f"moveint data download {name}" in msg
+            assert ds.info.sha256 == sha and ds.info.file == str(path)
+            assert mds.data_record(ds.info) == {"file": str(path), "sha256": sha,
+                                                "published_sha256": PUBLISHED_SHA[name]}
+    assert len(calls) == 1  # four loads, one read of the unchanged file
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("name", ["buetepage-hhi", "buetepage-pepper", "handover-hhi"])
+def test_nuisi_file_at_another_datasets_path_is_refused(data_dir, tmp_path, name):
+    """No checksum is published for these; NuiSI's file (same 18 columns, one label per
+    trajectory) would load as a 'subset', but its 33 / 11 trajectories are NuiSI's signature."""
+    import shutil
+
+    rel = registry.get_spec(name).info.file
+    (tmp_path / rel).parent.mkdir(parents=True)
+    shutil.copy(data_dir / "nuisi" / "traj_data.npz", tmp_path / rel)
+    with pytest.raises(DataError) as err:
+        mds.load(name, "test", tmp_path)
+    msg = str(err.value)
+    assert str(tmp_path / rel) in msg and "33 train / 11 test" in msg and "nuisi/traj_data.npz" in msg
+    want = formats.RANGES[rel.split("/")[0]]
+    assert f"not the {want['train'][-1]} / {want['test'][-1]}" in msg
+    assert "byte for byte the published 'nuisi-hhi' file" in msg
+    assert f"moveint data download {name}" in msg
+
+
+def test_other_datasets_counts_are_refused_but_subsets_load(tmp_path):
+    """YuMi's published 32 / 9 at the NuiSI path is another file; 31 / 9 is a subset."""
+    (tmp_path / "nuisi").mkdir()
+    labels = {"train_labels": np.arange(32) % 4, "test_labels": np.arange(9) % 4}
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(32)],
+                     [_walk(12, seed=50 + i) for i in range(9)], labels=labels)
+    with pytest.raises(DataError, match=r"32 train / 9 test trajectories, the published counts of "
+                                        r"buetepage_hr/traj_data.npz \(buetepage-yumi\), not the 33 / 11"):
+        mds.load("nuisi-hhi", "train", tmp_path)
+    labels["train_labels"] = labels["train_labels"][:31]
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(31)],
+                     [_walk(12, seed=50 + i) for i in range(9)], labels=labels)
+    with pytest.warns(UserWarning, match="not the published data"):
+        assert len(mds.load("nuisi-hhi", "train", tmp_path)) == 31
+
+
+def test_per_frame_labels_at_the_nuisi_path_name_the_file(tmp_path):
+    """A Bütepage subset (per-frame one-hot labels) read as NuiSI: an error naming the labels."""
+    train = [_walk(60, seed=i) for i in range(5)]
+    (tmp_path / "nuisi").mkdir()
+    _nuisi_like_file(tmp_path / "nuisi", train, train[:2],
+                     labels={"train_labels": _onehot_labels(train, [0, 1, 2, 3, 0]),
+                             "test_labels": _onehot_labels(train[:2], [0, 1])})
+    with pytest.warns(UserWarning), pytest.raises(
+            DataError, match=r"nuisi/traj_data.npz\[train_labels\]: expected one action id per "
+                             r"trajectory \(NuiSI layout\), found 5 per-frame"):
+        mds.load("nuisi-hhi", "train", tmp_path)

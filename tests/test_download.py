@@ -322,3 +322,35 @@ def test_cli_download_then_load(server: Server, tmp_path: Path, capsys, monkeypa
     listing = capsys.readouterr().out
     assert any(line.startswith("nuisi-pepper") and " yes " in line for line in listing.splitlines())
     assert any(line.startswith("buetepage-yumi") and " no " in line for line in listing.splitlines())
+
+
+def test_changed_file_warns_until_download_restores_it(server: Server, data_dir: Path, tmp_path: Path,
+                                                       capsys, monkeypatch) -> None:
+    """The fix the load warning names (`moveint data download NAME`) replaces a changed file;
+    the restored file then loads silently and is recorded with the published sha256."""
+    import warnings
+
+    import numpy as np
+
+    from moveint.cli import main
+    from moveint.datasets import data_record, load
+    from moveint.datasets.safe_npz import load_npz
+
+    monkeypatch.delenv("MOVEINT_DATA_DIR", raising=False)
+    dest = tmp_path / "data"
+    arrays = load_npz(data_dir / NUISI)
+    shifted = np.empty(len(arrays["test_data"]), dtype=object)
+    shifted[:] = [x + 0.05 for x in arrays["test_data"]]  # every test trajectory moved by 5 cm
+    (dest / "nuisi").mkdir(parents=True)
+    np.savez_compressed(dest / NUISI, **{**arrays, "test_data": shifted})
+    changed = sha256_of(dest / NUISI)
+    with pytest.warns(UserWarning, match=f"sha256 {changed}, but .* has sha256 {NUISI_SHA}"):
+        ds = load("nuisi-pepper", "test", dest)
+    assert data_record(ds.info)["sha256"] == changed and len(ds) == 11
+    url = server.url("ok", NUISI)
+    assert main(["data", "download", "nuisi-pepper", "--data-dir", str(dest), "--url", url]) == 0
+    assert NUISI_SHA in capsys.readouterr().out
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        ds = load("nuisi-pepper", "test", dest)
+    assert data_record(ds.info)["sha256"] == NUISI_SHA

@@ -116,3 +116,61 @@ def test_reproduce_and_compare_tables_omit_paper_values_for_other_files():
         for table in (format_text(comp), format_markdown(comp)):
             assert (PAPER_WAVE in table) is shown and ("not the published data" in table) is not shown
     assert "(x100 (" not in format_summary("nuisi-hhi", "x100 (paper's 'cm')", [0], rows)
+
+
+NUISI_SHA = "ffc98d4b7006a02fc65791573d8a684cf0e80fa95032bfdd525dfdbf26a3a19b"
+
+
+def test_no_paper_values_beside_a_file_with_another_sha256(tmp_path):
+    """The published counts, but not the published bytes (e.g. shifted trajectories)."""
+    import json
+
+    counts = {"wave": 3, "handshake": 3, "rocket": 3, "parachute": 2}
+    assert paper_note("nuisi-pepper", "test", counts, NUISI_SHA) == ""
+    assert paper_note("nuisi-pepper", "test", counts, None) == ""  # not known: counts decide
+    note = paper_note("nuisi-pepper", "test", counts, "ab" * 32)
+    assert note.startswith("paper values omitted") and "abababababab" in note and "ffc98d4b7006" in note
+    assert "\n" not in note
+    result = _result()
+    result.data_file, result.data_sha256 = "/data/nuisi/traj_data.npz", "ab" * 32
+    table = format_table(result)
+    assert PAPER_WAVE not in table and "ratio" not in table and note in table
+    save_result(result, tmp_path / "eval_test")
+    saved = json.loads((tmp_path / "eval_test.json").read_text())
+    assert saved["data"] == {"file": "/data/nuisi/traj_data.npz", "sha256": "ab" * 32,
+                             "published_sha256": NUISI_SHA}
+    assert {"run", "method", "dataset", "split", "unit", "deviation", "actions"} <= set(saved)
+    assert (tmp_path / "eval_test.csv").read_text().splitlines()[1].split(",")[7:9] == ["", ""]
+
+
+def test_evaluate_records_the_data_file_it_read(tmp_path, monkeypatch):
+    """evaluate() on a changed NuiSI file with the published test counts: eval_test.json names
+    the file and its sha256, and the paper's values are not shown beside it."""
+    import hashlib
+    import json
+    from types import SimpleNamespace
+
+    import moveint.evaluation.evaluate as ev
+
+    def obj(lst):
+        a = np.empty(len(lst), dtype=object)
+        a[:] = lst
+        return a
+    walk = [np.cumsum(np.random.default_rng(i).normal(0, 0.01, (30, 18)), 0) for i in range(15)]
+    (tmp_path / "nuisi").mkdir()
+    path = tmp_path / "nuisi" / "traj_data.npz"
+    np.savez_compressed(path, train_data=obj(walk[:4]), train_labels=np.arange(4.0),
+                        test_data=obj(walk[4:]), test_labels=np.repeat([0.0, 1, 2, 3], [3, 3, 3, 2]))
+    cfg = {"dataset": "nuisi-pepper", "dims": [90, 20], "method": "moveint"}
+    monkeypatch.setattr(ev, "load_predictor", lambda run: SimpleNamespace(config=cfg))
+    monkeypatch.setattr(ev, "predict_dataset", lambda p, ds: [{"robot": np.zeros_like(ds.samples(i)[1])}
+                                                              for i in range(len(ds))])
+    run = tmp_path / "run"
+    run.mkdir()
+    with pytest.warns(UserWarning, match="not the published data"):
+        result = ev.evaluate(run, "test", data_dir=tmp_path)
+    sha = hashlib.sha256(path.read_bytes()).hexdigest()
+    saved = json.loads((run / "eval_test.json").read_text())
+    assert saved["data"] == {"file": str(path), "sha256": sha, "published_sha256": NUISI_SHA}
+    assert [a["trajectories"] for a in saved["actions"]] == [3, 3, 3, 2]  # the published counts
+    assert "sha256" in result.paper_note() and PAPER_WAVE not in format_table(result)

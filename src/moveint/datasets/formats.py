@@ -153,7 +153,13 @@ def nuisi_like(path: Path, arrays: dict[str, np.ndarray], split: str,
     """
     trajs = _split_list(arrays, split, path)
     if ranges is None:
-        labels = np.asarray(_key(arrays, f"{split}_labels", path), dtype=np.float64).ravel()
+        raw = _key(arrays, f"{split}_labels", path)
+        try:  # per-frame label arrays (Bütepage's one-hot) do not convert: another dataset's file
+            labels = np.asarray(raw, dtype=np.float64).ravel()
+        except (TypeError, ValueError):
+            raise DataError(f"{path}[{split}_labels]: expected one action id per trajectory "
+                            f"(NuiSI layout), found {len(raw)} per-frame or non-numeric arrays; "
+                            "is this the right file for this dataset?") from None
         if len(labels) != len(trajs):
             raise DataError(f"{path}: {len(trajs)} trajectories but {len(labels)} labels")
         actions = labels.astype(int)

@@ -5,15 +5,18 @@ from __future__ import annotations
 import difflib
 import functools
 import os
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import platformdirs
 
 from moveint.datasets import demos, formats
 from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory
+from moveint.datasets.download import sha256_of
 from moveint.datasets.retarget import PEPPER_JOINTS
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, DataError, DataNotFoundError
@@ -159,8 +162,14 @@ def name_of(source: str) -> str:
 def data_record(info_: DatasetInfo) -> dict:
     """What a run stores about its data (``config.json`` ``data``): the file and its hash, and
     for own demonstrations the whole ``DatasetInfo``, so that the run can be evaluated and
-    deployed by name without the registry knowing the dataset."""
+    deployed by name without the registry knowing the dataset.
+
+    For the ``info`` of a loaded dataset, ``file`` and ``sha256`` are those of the file actually
+    read (``load``); ``published_sha256`` is the registry's (None where nothing is published).
+    """
     rec: dict = {"file": info_.file, "sha256": info_.sha256}
+    if info_.name in REGISTRY:
+        rec["published_sha256"] = REGISTRY[info_.name].info.sha256
     if info_.name not in names():
         rec["info"] = demos.info_to_dict(info_)
     return rec
@@ -250,13 +259,19 @@ def _missing(name: str, data_dir: str | os.PathLike | None) -> DataNotFoundError
         "pass --data-dir / set MOVEINT_DATA_DIR to a directory that holds it.")
 
 
+class _Read(NamedTuple):
+    arrays: dict[str, np.ndarray]
+    sha256: str  # of the file's bytes: compared with the published one, stored with runs
+
+
 @functools.lru_cache(maxsize=16)
-def _read_cached(path: str, stamp: tuple[int, int]) -> dict[str, np.ndarray]:
-    return load_npz(path)
+def _read_cached(path: str, stamp: tuple[int, int]) -> _Read:
+    # Hashed here, once per cached read (not per load): a changed file has a new stamp.
+    return _Read(load_npz(path), sha256_of(Path(path)))
 
 
-def _read_file(path: Path) -> dict[str, np.ndarray]:
-    """The file's arrays, read once while it is unchanged (same modification time and size)."""
+def _read_file(path: Path) -> _Read:
+    """The file's arrays and sha256, read once while it is unchanged (same mtime and size)."""
     st = path.stat()
     return _read_cached(str(path), (st.st_mtime_ns, st.st_size))
 
@@ -267,7 +282,66 @@ def _demos_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], Path]:
     if not path.is_file():
         raise DataError(f"{path}: no such file (own demonstrations are written with "
                         "moveint.datasets.save_demos)")
-    return _read_file(path), path
+    return _read_file(path).arrays, path
+
+
+def _published_sizes() -> dict[str, tuple[int, int]]:
+    """Published (train, test) trajectory counts per upstream file (PROTOCOL.md §1)."""
+    return {f: (r["train"][-1], r["test"][-1]) for f, r in formats.RANGES.items()}
+
+
+def _file_sizes(spec: DatasetSpec, arrays: dict[str, np.ndarray]) -> tuple[int, int] | None:
+    """(train, test) trajectory counts of a file read as ``spec``'s format; None if incomplete
+    (the reader then names what is missing)."""
+    sizes = []
+    for split in SPLITS:
+        data = arrays.get(f"{split}_data")
+        if data is None or data.ndim == 0:
+            return None
+        handover = spec.reader is formats.handovers and data.ndim == 2  # (4, N): N handovers
+        sizes.append(data.shape[1] if handover else len(data))
+    return sizes[0], sizes[1]
+
+
+def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
+    """Refuse a file that is clearly another dataset's; warn when it is not the published file.
+
+    A file whose sha256 is the published one is right by definition. Otherwise, trajectory
+    counts that differ from this dataset's published ones but equal another upstream file's on
+    both splits are that file's signature (e.g. NuiSI's 33 / 11 at the Bütepage path, which
+    has the same 18 columns and per-trajectory labels, so nothing else stops it); a subset of
+    the right data (which may define its actions by labels) hitting exactly those counts is
+    unlikely. Any other count loads: subsets are legitimate.
+    """
+    info_ = spec.info
+    if info_.sha256 is not None and read.sha256 == info_.sha256:
+        return
+    published, folder = _published_sizes(), Path(info_.file or "").parent.name
+    sizes = _file_sizes(spec, read.arrays)
+    others = [f for f, n in published.items() if f != folder and n == sizes]
+    if sizes is not None and published.get(folder) not in (None, sizes) and others:
+        other = others[0]
+        users = [n for n, s in REGISTRY.items() if Path(s.info.file or "").parent.name == other]
+        same = [n for n in users if REGISTRY[n].info.sha256 == read.sha256]
+        exact = f"; byte for byte the published '{same[0]}' file" if same else ""
+        want = published[folder]
+        raise DataError(
+            f"{path}: {sizes[0]} train / {sizes[1]} test trajectories, the published counts of "
+            f"{other}/traj_data.npz ({', '.join(users)}{exact}), not the {want[0]} / {want[1]} "
+            f"that '{name}' expects in {info_.file} (PROTOCOL.md §1): this is the wrong file. "
+            f"Fix: put the {name} file there (`moveint data download {name}`); this one "
+            f"belongs at {other}/traj_data.npz in the data directory.")
+    if info_.sha256 is not None:
+        # A warning, not an error: a user may re-preprocess or fix the data on purpose and must
+        # still be able to train and evaluate on it. What must not happen is a silent mix-up
+        # with the paper: runs record this sha256 (data_record) and evaluation omits the
+        # paper's columns for it (evaluation.paper.paper_note), so the warning is the reminder.
+        warnings.warn(
+            f"{path}: sha256 {read.sha256}, but the published '{name}' file ({info_.file}) has "
+            f"sha256 {info_.sha256}: this is not the published data, so results on it are not "
+            f"comparable with the paper's Table II. Fix: `moveint data download {name}` "
+            "restores the published file (ignore this if you changed the data on purpose).",
+            UserWarning, stacklevel=3)
 
 
 @functools.lru_cache(maxsize=4)
@@ -288,19 +362,21 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
     """
     if demos.is_demos_path(name):
         arrays, path = _demos_file(name)
-        info_ = demos.parse_info(arrays, path)
+        info_ = replace(demos.parse_info(arrays, path), sha256=_read_file(path).sha256)
         return InteractionDataset(info_, split, demos.trajectories(arrays, info_, split, path))
     spec = get_spec(name)
     if split not in SPLITS:
         raise DataError(f"unknown split '{split}' for '{name}'; use one of {SPLITS} (the "
                         "validation split is carved from 'train' by split_validation)")
     if spec.generated:
-        path, arrays = Path("<synthetic seed=0>"), _synthetic_arrays(0)
+        path, arrays, sha = Path("<synthetic seed=0>"), _synthetic_arrays(0), None
     else:
         found = find_file(name, data_dir)
         if found is None:
             raise _missing(name, data_dir)
-        path, arrays = found, _read_file(found)
+        read = _read_file(found)
+        _check_file(name, spec, found, read)
+        path, arrays, sha = found, read.arrays, read.sha256
     trajectories = spec.reader(path, arrays, split)
     if not trajectories:
         raise DataError(f"{path}: split '{split}' holds no trajectory")
@@ -308,5 +384,6 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
     bad = [t.index for t in trajectories if not 0 <= t.action < n_actions]
     if bad:
         raise DataError(f"{path}: trajectories {bad[:5]} have action ids outside 0..{n_actions-1}")
-    info_ = replace(spec.info, file=str(path)) if not spec.generated else spec.info
+    # file and sha256 of what was read (not the registry's), so runs record the data they used
+    info_ = replace(spec.info, file=str(path), sha256=sha) if not spec.generated else spec.info
     return InteractionDataset(info_, split, trajectories)

@@ -13,7 +13,7 @@ import numpy as np
 from moveint.datasets import InteractionDataset, load_for_run
 from moveint.errors import CheckpointError
 from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
-from moveint.evaluation.paper import paper_note, paper_value
+from moveint.evaluation.paper import paper_note, paper_value, published_sha256
 from moveint.training import checkpoint as ck
 from moveint.training.methods import load_predictor, predict_dataset
 from moveint.training.moveint_method import load_model  # noqa: F401  (re-exported)
@@ -28,15 +28,21 @@ class EvalResult:
     scores: list[ActionScore]
     method: str = "moveint"
     deviation: str = ""  # how the run departs from the published setup (config.json)
+    data_file: str | None = None  # the file evaluated on, as read (None: not known)
+    data_sha256: str | None = None  # its sha256, as read
 
     def paper_note(self) -> str:
         """Why the paper's values do not compare with this result ("" when they do)."""
-        return paper_note(self.dataset, self.split, {s.action: s.trajectories for s in self.scores})
+        return paper_note(self.dataset, self.split, {s.action: s.trajectories for s in self.scores},
+                          self.data_sha256)
 
     def to_dict(self) -> dict:
+        # "data" was added later: readers of older eval_*.json files find no such key
         return {"run": self.run, "method": self.method, "dataset": self.dataset,
                 "split": self.split, "unit": self.unit, "deviation": self.deviation,
-                "actions": [dataclasses.asdict(s) for s in self.scores]}
+                "actions": [dataclasses.asdict(s) for s in self.scores],
+                "data": {"file": self.data_file, "sha256": self.data_sha256,
+                         "published_sha256": published_sha256(self.dataset)}}
 
 
 def score(ds: InteractionDataset, predictions: list[np.ndarray]) -> list[ActionScore]:
@@ -61,7 +67,8 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
                               f"({ds.info.input_dim}->{ds.info.target_dim})")
     preds = [p["robot"] for p in predict_dataset(predictor, ds)]
     result = EvalResult(str(run), name, split, ds.info.error_unit, score(ds, preds),
-                        cfg.get("method", "moveint"), cfg.get("deviation", ""))
+                        cfg.get("method", "moveint"), cfg.get("deviation", ""),
+                        data_file=ds.info.file, data_sha256=ds.info.sha256)
     if save:
         save_result(result, run / f"eval_{split}")
     return result

@@ -86,11 +86,17 @@ def published_counts(dataset: str, split: str) -> dict[str, int] | None:
     return dict(zip(info.action_names, np.diff((0, *ends)).tolist(), strict=True))
 
 
-def paper_note(dataset: str, split: str, counts: Mapping[str, int]) -> str:
+def published_sha256(dataset: str) -> str | None:
+    """sha256 of the published file of ``dataset`` (PROTOCOL.md §1), or None if none is known."""
+    return registry.info(dataset).sha256 if dataset in registry.names() else None
+
+
+def paper_note(dataset: str, split: str, counts: Mapping[str, int], sha256: str | None = None) -> str:
     """Why the paper's values (Table II, original code) do not compare with a result, or "".
 
-    ``counts``: trajectories per action of the evaluated split. "" also when the paper has no
-    value for ``dataset`` (nothing is shown, so nothing needs explaining).
+    ``counts``: trajectories per action of the evaluated split; ``sha256``: of the evaluated
+    file, when known (a file with the published counts may still hold other data). "" also
+    when the paper has no value for ``dataset`` (nothing is shown, so nothing needs explaining).
     """
     if dataset not in TABLE2:
         return ""
@@ -103,4 +109,8 @@ def paper_note(dataset: str, split: str, counts: Mapping[str, int]) -> str:
         want = ", ".join(f"{a} {n}" for a, n in published.items())
         return (f"paper values omitted: the evaluated test split has {got} trajectories per action, "
                 f"the published file {want} (PROTOCOL.md §1); it is not the published data")
+    published_sha = published_sha256(dataset)
+    if sha256 and published_sha and sha256 != published_sha:
+        return (f"paper values omitted: the evaluated file's sha256 {sha256[:12]}… differs from the "
+                f"published file's {published_sha[:12]}… (PROTOCOL.md §1); it is not the published data")
     return ""
