@@ -31,8 +31,34 @@ def test_compare_synthetic_tables(tmp_path, capsys):
     with open(stem.with_suffix(".csv")) as f:
         assert len(list(csv.DictReader(f))) == len(rows)
     tex = stem.with_suffix(".tex").read_text()
-    assert tex.startswith(r"\begin{tabular}") and r"\pm" in tex and r"\textbf" in tex
-    assert "| wave |" in stem.with_suffix(".md").read_text()
+    assert r"\begin{tabular}" in tex and r"\pm" in tex and r"\textbf" in tex
+    md = stem.with_suffix(".md").read_text()
+    assert "| wave |" in md
+    # what a fair reading needs beside the numbers: epochs, what each method was given
+    assert data["epochs"] == 2 and "validation" in data["protocol"]["moveint"]
+    for table in (out, md, tex):
+        assert "2 epochs" in table and "moveint" in table and "human windows only" in table
+    assert tex.startswith("% synthetic, 2 epochs") and "std over windows" in tex
+
+
+def test_compare_checks_method_names_before_training(tmp_path, capsys):
+    assert main(["compare", "--dataset", "synthetic", "--methods", "moveint", "MILD", "--seeds",
+                 "0", "--epochs", "1", "--out", str(tmp_path)]) == 2
+    assert "unknown method(s) ['MILD']; choose from" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())  # nothing trained, no table written
+
+
+def test_compare_refuses_runs_trained_with_other_settings(tmp_path, capsys):
+    """A finished run under --out with another lr is not silently taken as the default."""
+    from moveint.training import TrainConfig, train
+
+    train("synthetic", tmp_path / "synthetic" / "moveint-seed0",
+          config=TrainConfig(epochs=1, lr=1e-2), progress=False, tensorboard=False)
+    assert main(["compare", "--dataset", "synthetic", "--methods", "moveint", "--seeds", "0",
+                 "--epochs", "1", "--out", str(tmp_path), "--jobs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "other training settings: lr 0.01 (run) vs 0.0005 (asked)" in err
+    assert not (tmp_path / "synthetic" / "table2.json").exists()
 
 
 def test_a_method_that_cannot_run_is_left_out_with_its_reason(tmp_path, monkeypatch):

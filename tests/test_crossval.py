@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import moveint.datasets as mds
+from moveint.errors import CheckpointError
 from moveint.evaluation.crossval import FoldResult, cross_validate, held_out_fold, paired_ratios
 from moveint.evaluation.measure import ActionScore
 from moveint.training.trainer import TrainConfig
@@ -35,6 +36,10 @@ def test_cross_validate_trains_on_inner_trajectories_and_scores_the_held_out_fol
     assert all(np.isfinite(s.mean) and s.windows > 0 for s in res[0].scores)
     again = cross_validate("synthetic", tmp_path, config=TrainConfig(epochs=2), folds=(1,), seeds=(0,))
     assert again[0].mean == res[0].mean  # finished runs are re-used
+    # ... for their own setting only: another lr under the same root is refused, not scored
+    with pytest.raises(CheckpointError, match=r"lr 0.0005 \(run\) vs 0.05 \(asked\)"):
+        cross_validate("synthetic", tmp_path, config=TrainConfig(epochs=2, lr=5e-2), folds=(1,),
+                       seeds=(0,))
 
 
 def _res(fold, seed, values):

@@ -233,6 +233,26 @@ def test_baselines_wiring_for_own_demonstrations(tmp_path):
     assert stage_of(info) == "hri"  # MILD: its own HHI stage on the file, as for Yumi
 
 
+def test_baselines_refuse_an_action_without_training_demonstrations(tmp_path, capsys):
+    """MILD picks the true action's HMM and Bütepage takes the action one-hot: an action seen
+    only in the test split is refused with the fix; compare leaves them out with that reason."""
+    from moveint.cli import main
+    from moveint.errors import ConfigError
+    from moveint.training.methods import get_method
+
+    rng = np.random.default_rng(0)
+    path = save_demos(tmp_path / "d.npz", "my-demos", [_demo(0, rng) for _ in range(3)],
+                      [_demo(0, rng), _demo(1, rng)], action_names=["wave", "push"],
+                      human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    for method in ("mild", "buetepage"):
+        with pytest.raises(ConfigError, match=r"action\(s\) \['push'\] have no training"):
+            get_method(method).fit(str(path), tmp_path / method, epochs=1, progress=False)
+    assert main(["compare", "--dataset", str(path), "--methods", "moveint", "mild", "--seeds",
+                 "0", "--epochs", "1", "--out", str(tmp_path / "runs"), "--jobs", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "note (mild): not compared:" in out and "have no training trajectories" in out
+
+
 def test_figures_need_named_joint_columns():
     from moveint.viz.data import positions
 

@@ -11,6 +11,7 @@ import pytest
 
 import moveint.training.hmm_gmr_method as hgm
 from moveint.datasets import load
+from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import evaluate, score
 from moveint.models import gmr
 from moveint.models import hmm_gmr as H
@@ -224,8 +225,11 @@ def test_real_data_fit_beats_the_mean_and_round_trips(tmp_path, data_dir):
     cfg3 = H.HMMGMRConfig(90, 20, num_states=3)
     a, b = (H.fit(seqs, cfg3, seed=0).to_arrays() for _ in range(2))
     assert all(np.array_equal(a[k], b[k]) for k in a)
-    # a finished run is returned as is
-    assert hgm.fit_hmm_gmr("nuisi-pepper", run, data_dir=data_dir, progress=False) == run
+    # a finished run is returned as is, for its own settings only
+    assert hgm.fit_hmm_gmr("nuisi-pepper", run, data_dir=data_dir, progress=False,
+                           states=(1, 2), shrinkage=(10.0,)) == run
+    with pytest.raises(CheckpointError, match=r"states \[1, 2\] \(run\) vs \[1, 2, 4, 8, 16\]"):
+        hgm.fit_hmm_gmr("nuisi-pepper", run, data_dir=data_dir, progress=False)
 
 
 def test_em_stops_at_the_last_finite_model_when_zero_transitions_strand_a_window():

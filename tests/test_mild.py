@@ -12,6 +12,7 @@ import torch
 
 import moveint.training.mild_method as mm
 from moveint.datasets import load
+from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import evaluate, score
 from moveint.models import gmr
 from moveint.models import mild as M
@@ -242,9 +243,17 @@ def test_nuisi_hhi_stage_then_pepper_hri_stage(tmp_path, data_dir):
     np.testing.assert_allclose(p["alpha"].sum(-1), 1.0)
     np.testing.assert_array_equal(p["robot"], mm.load_mild(run).predict_trajectory(
         test[0], test.info)["robot"])
-    with pytest.raises(Exception, match="seed/epochs"):
-        mm.fit_mild("nuisi-pepper", tmp_path / "other", epochs=EPOCHS + 1, data_dir=data_dir,
+    # an HHI stage is re-used only with the HRI stage's own settings (epochs, and also lr)
+    with pytest.raises(CheckpointError, match=rf"epochs {EPOCHS} \(run\) vs {EPOCHS + 1}"):
+        mm.fit_mild("nuisi-pepper", tmp_path / "other", epochs=EPOCHS + 1, lr=LR,
+                    data_dir=data_dir, progress=False, hhi_run=hhi)
+    with pytest.raises(CheckpointError, match=rf"lr {LR} \(run\) vs 0.0005"):
+        mm.fit_mild("nuisi-pepper", tmp_path / "other", epochs=EPOCHS, data_dir=data_dir,
                     progress=False, hhi_run=hhi)
+    # and a finished run is not re-used for another variant
+    with pytest.raises(CheckpointError, match="variant 2 \\(run\\) vs 3"):
+        mm.fit_mild("nuisi-pepper", run, epochs=EPOCHS, lr=LR, data_dir=data_dir,
+                    progress=False, hhi_run=hhi, variant=3)
 
 
 def test_yumi_trains_its_first_stage_on_its_own_demonstrations(tmp_path, data_dir):

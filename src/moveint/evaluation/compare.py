@@ -13,13 +13,27 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from moveint.datasets import info as dataset_info
-from moveint.errors import MoveintError
+from moveint.errors import ConfigError, MoveintError
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, reproduce
+from moveint.training.methods import method_names
 
 DEFAULT_METHODS = ("moveint", "mild", "buetepage", "hmm-gmr")
 PAPER_NAMES = {"moveint": "MoVEInt", "mild": "MILD", "buetepage": "Bütepage et al.",
                "hmm-gmr": "HMM-GMR"}
+# What each method is given, with the defaults `compare` trains (as published for the
+# baselines; BASELINES.md): a fair reading of the table needs these next to the numbers.
+PROTOCOL = {
+    "moveint": "trained on the training split minus 15 % per action held out for validation, "
+               "the checkpoint picked on it; at test time sees the human windows only",
+    "mild": "trained on every training trajectory, last epoch; at test time uses the true "
+            "action label to pick its HMM (as published)",
+    "buetepage": "trained on every training trajectory, last epoch; at test time uses the true "
+                 "action one-hot and the ground-truth first robot frame (as published)",
+    "hmm-gmr": "(states, shrinkage) picked on a 15 % validation split, then refit on every "
+               "training trajectory; EM runs to convergence (--epochs does not apply); at test "
+               "time sees the human windows only",
+}
 
 
 @dataclass
@@ -30,9 +44,15 @@ class Comparison:
     rows: dict[str, list[SeedSummary]]  # method -> per action
     notes: dict[str, str]  # method -> deviations from the published setup
     paper_note: str = ""  # why the paper's values are not shown ("" when they are)
+    epochs: int | None = None
+
+    def protocol(self) -> dict[str, str]:
+        """What each compared method was given (training data, selection, test-time inputs)."""
+        return {m: PROTOCOL[m] for m in self.rows if m in PROTOCOL}
 
     def to_dict(self) -> dict:
         return {"dataset": self.dataset, "unit": self.unit, "seeds": self.seeds,
+                "epochs": self.epochs, "protocol": self.protocol(),
                 "notes": self.notes, "paper_note": self.paper_note,
                 "methods": {m: [asdict(r) for r in rows] for m, rows in self.rows.items()}}
 
@@ -47,6 +67,9 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     left out of the table with its reason as a note; the other methods are still compared.
     """
     methods = list(methods or DEFAULT_METHODS)
+    unknown = [m for m in methods if m not in method_names()]
+    if unknown:  # before any training: a typo must not cost a run or overwrite a table
+        raise ConfigError(f"unknown method(s) {unknown}; choose from {', '.join(method_names())}")
     seeds = list(seeds if seeds is not None else [0, 1, 2])
     info = dataset_info(dataset)
     rows, notes, paper_omitted = {}, {}, ""
@@ -67,7 +90,11 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
             notes[m] = "; ".join(sorted(dev))
     if not rows:
         raise first_error
-    return Comparison(info.name, info.error_unit, seeds, rows, notes, paper_omitted)
+    return Comparison(info.name, info.error_unit, seeds, rows, notes, paper_omitted, epochs)
+
+
+def _epochs(c: Comparison) -> str:
+    return f"{c.epochs} epochs; " if c.epochs is not None else ""
 
 
 def _cell(r: SeedSummary) -> str:
@@ -85,14 +112,16 @@ def _paper(c: Comparison, action: str, method: str) -> str:
 
 def format_text(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
-    lines = [f"Table II, {c.dataset}; unit {c.unit}; test split; mean ± std across seeds "
-             f"{' '.join(map(str, c.seeds))} of the per-seed means; [paper]"]
+    lines = [f"Table II, {c.dataset}; unit {c.unit}; test split; {_epochs(c)}mean ± std across "
+             f"seeds {' '.join(map(str, c.seeds))} of the per-seed means; [paper]"]
     head = f"{'action':<20}" + "".join(f"{PAPER_NAMES.get(m, m):>34}" for m in c.rows)
     lines.append(head)
     for i, a in enumerate(actions):
         cells = "".join(f"{_cell(rows[i]) + ' [' + _paper(c, a, m) + ']':>34}"
                         for m, rows in c.rows.items())
         lines.append(f"{a:<20}{cells}")
+    for m, n in c.protocol().items():
+        lines.append(f"given ({m}): {n}")
     for m, n in c.notes.items():
         lines.append(f"note ({m}): {n}")
     if c.paper_note:
@@ -103,14 +132,16 @@ def format_text(c: Comparison) -> str:
 def format_markdown(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
     ms = list(c.rows)
-    out = [f"**{c.dataset}**, unit {c.unit}, seeds {', '.join(map(str, c.seeds))}: ours (paper)", "",
+    out = [f"**{c.dataset}**, unit {c.unit}, {_epochs(c)}seeds {', '.join(map(str, c.seeds))}: "
+           "mean ± std across seeds (paper: mean ± std over windows)", "",
            "| action | " + " | ".join(PAPER_NAMES.get(m, m) for m in ms) + " |",
            "|---|" + "---|" * len(ms)]
     for i, a in enumerate(actions):
         out.append(f"| {a} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c, a, m)})"
                                             for m in ms) + " |")
-    out += [""] + [f"- {m}: {n}" for m, n in c.notes.items()] + ([f"- {c.paper_note}"]
-                                                                 if c.paper_note else [])
+    out += ([""] + [f"- {m} was given: {n}" for m, n in c.protocol().items()]
+            + [f"- {m}: {n}" for m, n in c.notes.items()]
+            + ([f"- {c.paper_note}"] if c.paper_note else []))
     return "\n".join(out) + "\n"
 
 
@@ -118,7 +149,11 @@ def format_latex(c: Comparison) -> str:
     """The paper's Table II layout: one row per action, one column per method, best in bold."""
     actions = [r.action for r in next(iter(c.rows.values()))]
     ms = list(c.rows)
-    lines = [r"\begin{tabular}{|c|c|" + "c|" * len(ms) + "}", r"\hline",
+    lines = [f"% {c.dataset}, {_epochs(c)}seeds {' '.join(map(str, c.seeds))}: mean $\\pm$ std "
+             "across seeds of the per-seed means (the paper's $\\pm$ is the std over windows)",
+             *(f"% {m} was given: {n}" for m, n in c.protocol().items()),
+             *(f"% {m}: {n}" for m, n in c.notes.items()),
+             r"\begin{tabular}{|c|c|" + "c|" * len(ms) + "}", r"\hline",
              "Dataset & Action & " + " & ".join(PAPER_NAMES.get(m, m).replace("ü", r"\"u")
                                                 for m in ms) + r" \\ \hline"]
     for i, a in enumerate(actions):

@@ -1,7 +1,9 @@
 """Compare MoVEInt training settings without touching the test split: nested cross-validation.
 
 Each fold holds out a stratified share of the *training* trajectories (``split_validation``
-with seed ``100 + fold``, so folds differ from the default validation split). The setting under
+with seed ``100 + fold``, so folds differ from the default validation split). The folds are
+independent random hold-outs (repeated hold-out, not a partition): two folds may share held-out
+trajectories. MoVEInt settings only; the baselines have no such tool yet. The setting under
 study is then trained on the remaining trajectories exactly as ``train`` does — including its own
 inner validation split and model selection — and scored on the held-out fold with the Table II
 measure. Paired comparisons (same fold, same seed) of two settings show whether a lever helps

@@ -63,14 +63,19 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
     """Train (or resume) every seed's run of ``method``; finished runs are re-used."""
     runs = [run_dir_for(root, dataset, s, method) for s in seeds]
     todo = []
+    dd = None if data_dir is None else str(data_dir)
     for seed, run in zip(seeds, runs, strict=True):
         if (run / ck.CONFIG).exists():
             check_reusable(run, seed, epochs, kw)
             if _is_finished(run):
+                # the method's own fit checks every training setting of the run against the
+                # defaults this call implies (a run trained with another lr is refused) and
+                # returns at once
+                get_method(method).fit(dataset, run, seed=seed, epochs=epochs, data_dir=dd,
+                                       resume=True, progress=False, **kw)
                 log(f"  {method} seed {seed}: re-using finished run {run}")
                 continue
         todo.append((str(run), seed))
-    dd = None if data_dir is None else str(data_dir)
     if jobs > 1 and len(todo) > 1:
         log(f"  {method}: training {len(todo)} seed(s) in {jobs} processes ...")
     else:

@@ -56,7 +56,7 @@ from moveint.models.buetepage import (
 )
 from moveint.models.config import JsonConfig
 from moveint.training import checkpoint as ck
-from moveint.training.methods import Method, register
+from moveint.training.methods import Method, register, require_every_action
 from moveint.training.trainer import epoch_bar
 
 try:
@@ -450,6 +450,7 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
         mcfg = BuetepageConfig.from_dict(saved["model"])
         config = saved
     else:
+        require_every_action(ds, "Bütepage et al.", "take the action one-hot as an input")
         mcfg = BuetepageConfig.for_dataset(info, partner=sc.partner)
         fit_ds, val_ds = _split(ds, tc)
         human_side: dict[str, Any] = {"mode": sc.human_side, "stages": list(sc.stages)}

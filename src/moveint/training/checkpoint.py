@@ -138,3 +138,28 @@ def unfinished_note(run_dir: str | os.PathLike) -> str | None:
     return (f"note: {run} stopped after epoch {state['epoch'] + 1} of {total}; these results use "
             f"its best epoch so far ({state['best_epoch'] + 1}). Finish it with "
             f"`moveint train --resume {run}`.")
+
+
+# How and where a run is computed, not what it learns: these may differ when a run is re-used.
+EXECUTION_ONLY = frozenset({"device", "num_threads", "gru_backend", "lstm_backend", "fast",
+                            "checkpoint_every"})
+
+
+def check_settings(run: str | os.PathLike, saved: dict[str, Any], asked: dict[str, Any],
+                   what: str = "training settings") -> None:
+    """Refuse to continue or re-use the run in ``run`` for settings other than its own.
+
+    Compares the keys both dicts hold (a run written before a setting existed took its default),
+    except ``EXECUTION_ONLY``; raises a ``CheckpointError`` listing every difference.
+    """
+    diff = [f"{k} {saved[k]!r} (run) vs {v!r} (asked)" for k, v in asked.items()
+            if k in saved and k not in EXECUTION_ONLY and _norm(saved[k]) != _norm(v)]
+    if diff:
+        raise CheckpointError(f"{run} holds a run with other {what}: {'; '.join(diff)}. Re-use "
+                              "it only with its own settings, or train into another directory "
+                              "(--out)")
+
+
+def _norm(v: Any) -> Any:
+    """JSON round trip: tuples come back as lists."""
+    return [_norm(x) for x in v] if isinstance(v, list | tuple) else v

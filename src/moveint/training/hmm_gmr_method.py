@@ -90,6 +90,7 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
         if saved.get("method") != "hmm-gmr" or saved.get("dataset") != ds.name:
             raise CheckpointError(f"{run} holds a '{saved.get('method')}' run on "
                                   f"'{saved.get('dataset')}', not hmm-gmr on '{ds.name}'")
+        ck.check_settings(run, saved["train"], train)
         if (run / ck.STATE).exists() and ck.load_state(run / ck.STATE).get("finished"):
             return run
         train = saved["train"]

@@ -18,7 +18,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.training import checkpoint as ck
 
 
@@ -71,6 +71,20 @@ def load_predictor(run_dir: str | os.PathLike) -> Predictor:
     run = Path(run_dir)
     cfg = ck.load_json(run / ck.CONFIG)
     return get_method(cfg.get("method", "moveint")).load(run)
+
+
+def require_every_action(ds: InteractionDataset, method: str, why: str) -> None:
+    """Refuse to train ``method`` when an action of the dataset has no training trajectory.
+
+    MILD (one HMM per action, picked by the true label at test time) and Bütepage (the action
+    one-hot is an input) have nothing to use for an action they never saw.
+    """
+    seen = set(np.asarray(ds.actions).tolist())
+    missing = [n for a, n in enumerate(ds.info.action_names) if a not in seen]
+    if missing:
+        raise ConfigError(f"{ds.name}: {method} {why}, but action(s) {missing} have no training "
+                          "trajectories; add demonstrations of them to the train split, or "
+                          "leave them out of action_names")
 
 
 def predict_dataset(predictor: Predictor, ds: InteractionDataset) -> list[dict[str, np.ndarray]]:

@@ -56,7 +56,7 @@ from moveint.models import mild as M
 from moveint.models.config import JsonConfig
 from moveint.models.gmr import HMM, transition_only_forward
 from moveint.training import checkpoint as ck
-from moveint.training.methods import Method, register
+from moveint.training.methods import Method, register, require_every_action
 from moveint.training.trainer import epoch_bar, epoch_order, to_tensors
 
 HMM_FILE = "hmm.npz"
@@ -187,6 +187,11 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     ds = load(dataset, "train", data_dir)
     r = _Run(run, resume, ds.name)
     if r.saved is not None:
+        ck.check_settings(run, r.saved["train"], MILDTrain(
+            seed=seed, epochs=epochs, lr=lr, val_fraction=val_fraction,
+            num_threads=num_threads).to_dict())
+        if model_kw:
+            ck.check_settings(run, r.saved["model"], model_kw, "model settings")
         cfg = M.MILDConfig.from_dict(r.saved["model"])
         tr = MILDTrain.from_dict(r.saved["train"])
     else:
@@ -198,6 +203,7 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
                        num_threads=num_threads)
     if r.finished:
         return run
+    require_every_action(ds, "MILD", "learns one HMM per action")
     fit, val = _split(ds, tr)
     config = _base_config(ds, cfg, tr, fit, val)
     config["deviation"] = "; ".join(deviation or [])
@@ -282,16 +288,16 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
 
 # ---- HRI stage (§A3) -------------------------------------------------------------------------
 
-def _human_model(hhi_run: Path, hhi_dataset: str, seed: int, epochs: int
+def _human_model(hhi_run: Path, hhi_dataset: str, tr: MILDTrain
                  ) -> tuple[dict[str, Any], dict[str, torch.Tensor], list[HMM], dict[str, Any]]:
     cfg = ck.load_json(hhi_run / ck.CONFIG)
     name = dataset_name_of(hhi_dataset)
     if cfg.get("method") != "mild" or cfg.get("stage") != "hhi" or cfg["dataset"] != name:
         raise CheckpointError(f"{hhi_run} is not a MILD HHI-stage run on '{hhi_dataset}'")
-    got = (cfg["train"].get("seed"), cfg["train"].get("epochs"))
-    if got != (seed, epochs):
-        raise CheckpointError(f"{hhi_run} was trained with seed/epochs {got}, not "
-                              f"{(seed, epochs)}; pass another hhi_run")
+    # the HHI stage shares the HRI stage's optimisation settings (variant / cov_cond are HRI's)
+    shared = {k: v for k, v in tr.to_dict().items() if k not in ("variant", "cov_cond")}
+    ck.check_settings(hhi_run, cfg["train"], shared, "HHI-stage settings (pass another hhi_run)")
+    seed, epochs = tr.seed, tr.epochs
     if not (hhi_run / ck.STATE).exists() or not ck.load_state(hhi_run / ck.STATE).get("finished"):
         raise CheckpointError(f"{hhi_run}: the HHI stage has not finished")
     weights = ck.load_weights(hhi_run / ck.BEST)
@@ -311,9 +317,12 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     run = Path(run_dir)
     ds = load(dataset, "train", data_dir)
     r = _Run(run, resume, ds.name)
-    if r.finished:
-        return run
     if r.saved is not None:
+        ck.check_settings(run, r.saved["train"], MILDTrain(
+            seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
+            val_fraction=val_fraction, num_threads=num_threads).to_dict())
+        if r.finished:
+            return run
         tr = MILDTrain.from_dict(r.saved["train"])
         hm = r.saved["human_model"]
         hhi_path, hhi_dataset = Path(hm["run"]), hm["dataset"]
@@ -334,7 +343,7 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
         train_hhi(hhi_dataset, hhi_path, seed=tr.seed, epochs=tr.epochs, data_dir=data_dir,
                   resume=True, progress=progress, val_fraction=tr.val_fraction,
                   num_threads=tr.num_threads, lr=tr.lr, deviation=deviation)
-    hcfg, hweights, hmms, source = _human_model(hhi_path, hhi_dataset, tr.seed, tr.epochs)
+    hcfg, hweights, hmms, source = _human_model(hhi_path, hhi_dataset, tr)
     if r.saved is not None and source["model_sha256"] != r.saved["human_model"]["model_sha256"]:
         raise CheckpointError(f"{hhi_path} changed since {run} started; start a new run")
     h = M.MILDConfig.from_dict(hcfg["model"])

@@ -189,6 +189,11 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         if saved.get("dataset") != ds.name:
             raise CheckpointError(f"{run} was trained on '{saved.get('dataset')}', not "
                                   f"'{ds.name}'; use a new --out directory")
+        # an explicit config must be the run's own: resuming never changes what is trained
+        if config is not None:
+            ck.check_settings(run, saved["train"], config.to_dict())
+        if model is not None:
+            ck.check_settings(run, saved["model"], model.to_dict(), "model settings")
         model = MoVEIntConfig.from_dict(saved["model"])
         config = TrainConfig.from_dict(saved["train"])
     model = model or MoVEIntConfig.for_dataset(ds.info)
