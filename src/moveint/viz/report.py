@@ -136,43 +136,53 @@ def _note(text: str) -> str:
     return f"<p class='note'>{html.escape(text)}</p>" if text else ""
 
 
+def _table(head: list[str], rows: list[list[str]], note: str) -> str:
+    """An HTML table: ``head`` (escaped here), ``rows`` of ready ``<td>`` cells, then ``note``."""
+    ths = "".join(f"<th>{html.escape(h)}</th>" for h in head)
+    trs = "".join("<tr>" + "".join(cells) + "</tr>" for cells in rows)
+    return f"<table><tr>{ths}</tr>{trs}</table>" + _note(note)
+
+
+def _td(text: object, cls: str = "") -> str:
+    return f"<td{cls}>{text}</td>"
+
+
 def _run_table(r: EvalResult) -> str:
     # Paper columns only where they compare: the published test split (EvalResult.paper_note).
     note = r.paper_note()
+    head = ["action", "trajectories", "windows", "ours: mean ± std"]
+    if not note:
+        head += [f"paper Table II ({r.method})", "ours / paper"]
     rows = []
     for s in r.scores:
-        cells = f"<tr><td>{html.escape(s.action)}</td><td>{s.trajectories}</td><td>{s.windows}</td>"
+        cells = [_td(html.escape(s.action)), _td(s.trajectories), _td(s.windows)]
         if note:
-            rows.append(cells + f"<td>{_pm(s.mean, s.std)}</td></tr>")
+            rows.append([*cells, _td(_pm(s.mean, s.std))])
             continue
         p = paper_value(r.dataset, s.action, r.method)
-        rows.append(cells + f"<td{_cls(s.mean, p[0] if p else None)}>{_pm(s.mean, s.std)}</td>"
-                    f"<td>{_pm(*p) if p else '–'}</td><td>{_ratio(s.mean, p[0] if p else None)}</td></tr>")
-    head = "<table><tr><th>action</th><th>trajectories</th><th>windows</th><th>ours: mean ± std</th>"
-    if not note:
-        head += f"<th>paper Table II ({html.escape(r.method)})</th><th>ours / paper</th>"
-    return head + "</tr>" + "".join(rows) + "</table>" + _note(note)
+        ref = p[0] if p else None
+        rows.append([*cells, _td(_pm(s.mean, s.std), _cls(s.mean, ref)),
+                     _td(_pm(*p) if p else "–"), _td(_ratio(s.mean, ref))])
+    return _table(head, rows, note)
 
 
 def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
     r0 = results[0]
     note = next((n for n in (r.paper_note() for r in results) if n), "")
+    head = ["action", "ours: mean ± std across seeds", "per-seed means"]
+    if not note:
+        head += ["paper Table II", "ours / paper", "original code, from scratch", "ours / original"]
     out = []
     for s in rows:
         per = " ".join(f"{v:.3f}" for v in s.per_seed)
-        cells = f"<tr><td>{html.escape(s.action)}</td>"
         if note:
-            out.append(cells + f"<td>{_pm(s.mean, s.std)}</td><td>{per}</td></tr>")
+            out.append([_td(html.escape(s.action)), _td(_pm(s.mean, s.std)), _td(per)])
             continue
         p = paper_value(r0.dataset, s.action, r0.method)
-        out.append(cells + f"<td{_cls(s.mean, s.paper)}>{_pm(s.mean, s.std)}</td>"
-                   f"<td>{per}</td><td>{_pm(*p) if p else '–'}</td><td>{_ratio(s.mean, s.paper)}</td>"
-                   f"<td>{_pm(s.original)}</td><td>{_ratio(s.mean, s.original)}</td></tr>")
-    head = "<table><tr><th>action</th><th>ours: mean ± std across seeds</th><th>per-seed means</th>"
-    if not note:
-        head += ("<th>paper Table II</th><th>ours / paper</th><th>original code, from scratch</th>"
-                 "<th>ours / original</th>")
-    return head + "</tr>" + "".join(out) + "</table>" + _note(note)
+        out.append([_td(html.escape(s.action)), _td(_pm(s.mean, s.std), _cls(s.mean, s.paper)),
+                    _td(per), _td(_pm(*p) if p else "–"), _td(_ratio(s.mean, s.paper)),
+                    _td(_pm(s.original)), _td(_ratio(s.mean, s.original))])
+    return _table(head, out, note)
 
 
 # Where and how fast a run was trained, not what was trained: runs differing only here pool.
