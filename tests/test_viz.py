@@ -187,6 +187,24 @@ def test_predictor_without_mixture_skips_those_panels(syn_run, tmp_path):
     assert Image.open(tmp_path / "bare.gif").n_frames == 3
 
 
+class HMMLike(NoMixture):
+    """A MILD-like predictor: ``robot`` and the HMM forward variable as ``alpha``."""
+
+    def predict_trajectory(self, traj, info):
+        out = self._p.predict_trajectory(traj, info)
+        return {"robot": out["robot"], "alpha": out["alpha"]}
+
+
+def test_hmm_baselines_show_state_probabilities_not_mixture_components(syn_run):
+    fig = viz.plot_trajectory(HMMLike(syn_run), 1, dpi=DPI)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert any("HMM state probabilities" in t for t in titles)
+    assert not any("mixture weights" in t for t in titles)
+    assert not any("mixture component" in t.get_text() for t in fig.texts)
+    moveint_fig = viz.plot_trajectory(syn_run, 1, dpi=DPI)
+    assert any("mixture weights" in ax.get_title() for ax in moveint_fig.axes)
+
+
 def test_bad_trajectory_index_is_a_clear_error(syn_run):
     with pytest.raises(DataError, match="has 12 trajectories"):
         viz.plot_trajectory(syn_run, trajectory=99)
@@ -354,3 +372,13 @@ def test_cli_plot_animate_report(syn_run, tmp_path, monkeypatch, capsys):
     assert "wrote" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         _cli("plot", syn_run, "--animate", "--out", tmp_path / "x.png")
+
+
+def test_report_shows_a_runs_deviation_from_the_published_setup(syn_run, tmp_path):
+    run = tmp_path / "dev"
+    shutil.copytree(syn_run, run)
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["deviation"] = "human side trained from scratch"
+    (run / "config.json").write_text(json.dumps(cfg))
+    text = viz.write_report([run], tmp_path / "r.html", dpi=DPI, figures=False).read_text()
+    assert "deviates from the published setup: human side trained from scratch" in text

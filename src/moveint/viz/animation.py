@@ -95,7 +95,7 @@ def _cartesian(fig: Figure, tp: TrajectoryPrediction, partner_distance: float | 
     if has_alpha:
         ax_a = fig.add_subplot(gs[0, 1])
         F.draw_alpha(ax_a, tp, title=False)
-        ax_a.set_title(rf"mixture weights $\alpha_i$ — action: {tp.action}", fontsize=9)
+        ax_a.set_title(f"{F.weights_name(tp)} — action: {tp.action}", fontsize=9)
         for t in ax_a.texts:
             t.set_fontsize(6.5)
         cursors = _cursors([ax_a])

@@ -245,6 +245,14 @@ def dominant_note(tp: TrajectoryPrediction, level: float = 0.97) -> str:
     return ""
 
 
+def weights_name(tp: TrajectoryPrediction, short: bool = False) -> str:
+    """What the ``alpha`` panel shows: MoVEInt's mixture weights, or an HMM baseline's state
+    probabilities (its forward variable), which are not mixture components of a policy."""
+    if tp.method in ("mild", "hmm-gmr"):
+        return "state probability" if short else "HMM state probabilities (forward variable)"
+    return r"mixture weight $\alpha_i$" if short else r"mixture weights $\alpha_i$"
+
+
 def draw_alpha(ax, tp: TrajectoryPrediction, title: bool = True) -> None:  # noqa: ANN001
     """Mixture weights over time, one line per component."""
     assert tp.alpha is not None
@@ -252,11 +260,11 @@ def draw_alpha(ax, tp: TrajectoryPrediction, title: bool = True) -> None:  # noq
         ax.plot(tp.time, tp.alpha[:, i], color=c, lw=1.8, label=rf"$\alpha_{{{i + 1}}}$")
     ax.set_ylim(-0.02, 1.02)
     ax.set_xlim(tp.time[0], tp.time[-1])
-    ax.set_ylabel(r"mixture weight $\alpha_i$")
+    ax.set_ylabel(weights_name(tp, short=True))
     ax.set_xlabel("time (s)")
     ax.grid(alpha=0.3)
     if title:
-        ax.set_title(rf"mixture weights $\alpha_i$ over time — action: {tp.action}", fontsize=10)
+        ax.set_title(f"{weights_name(tp)} over time — action: {tp.action}", fontsize=10)
     note = dominant_note(tp)
     if note:
         ax.text(0.01, 0.5, note, transform=ax.transAxes, fontsize=8, color="0.3", va="center")
@@ -379,8 +387,9 @@ def _joint_figure(tp: TrajectoryPrediction, n_poses: int, figsize: tuple[float, 
         draw_alpha(fig.add_subplot(gs[nrows, 1], sharex=first), tp)
     else:
         _no_panel_note(fig.add_subplot(gs[nrows, 1]), f"{tp.method} predicts no mixture weights")
-    fig.text(0.01, 0.25 / h, _time_caption(tp) + " Robot joint angles: generated vs ground truth, "
-             "and each mixture component decoded.", fontsize=8, color="0.3")
+    parts = " and each mixture component decoded" if tp.components is not None else ""
+    fig.text(0.01, 0.25 / h, _time_caption(tp) + " Robot joint angles: generated vs ground "
+             f"truth{parts}.", fontsize=8, color="0.3")
     return fig
 
 

@@ -90,7 +90,9 @@ def analyse_run(run: str | os.PathLike, split: str = "test",
     outs = [predictor.predict_trajectory(t, ds.info) for t in ds]
     method = str(cfg.get("method", "moveint"))
     result = EvalResult(str(run), ds.name, split, ds.info.error_unit,
-                        score(ds, [o["robot"] for o in outs]), method)
+                        score(ds, [o["robot"] for o in outs]), method,
+                        deviation=str(cfg.get("deviation", "")), data_file=ds.info.file,
+                        data_sha256=ds.info.sha256)
     rep = RunReport(run, cfg, result)
     try:
         rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
@@ -163,7 +165,8 @@ def _run_table(r: EvalResult) -> str:
         ref = p[0] if p else None
         rows.append([*cells, _td(_pm(s.mean, s.std), _cls(s.mean, ref)),
                      _td(_pm(*p) if p else "–"), _td(_ratio(s.mean, ref))])
-    return _table(head, rows, note)
+    dev = f"{r.method} deviates from the published setup: {r.deviation}" if r.deviation else ""
+    return _table(head, rows, note) + _note(dev)
 
 
 def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
