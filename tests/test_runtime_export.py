@@ -172,3 +172,19 @@ def test_export_clamps_to_custom_limits(tmp_path):
                                          "h": np.zeros(15, np.float32)})
         assert 0.1 <= cmd[3] <= 0.2
         np.testing.assert_array_equal(cmd[:3], robot[0, :3])
+
+
+def test_cli_export_takes_limits(tmp_path, capsys):
+    import json
+
+    run = random_run(tmp_path, seed=2)
+    out = tmp_path / "lim.onnx"
+    assert run_cli(["export", str(run), "--out", str(out), "--limits",
+                    '{"RElbowRoll": [0.1, 0.2], "RElbowYaw": [null, 0.5]}']) == 0
+    lims = json.loads(onnx_metadata(out)["moveint.limits"])
+    assert lims["RElbowRoll"] == [0.1, 0.2] and lims["RElbowYaw"] == [None, 0.5]
+    assert run_cli(["export", str(run), "--out", str(tmp_path / "n.onnx"), "--limits", "none"]) == 0
+    assert json.loads(onnx_metadata(tmp_path / "n.onnx")["moveint.limits"]) is None
+    capsys.readouterr()
+    assert run_cli(["export", str(run), "--limits", "[0, 1]"]) == 2
+    assert "expected an object {joint: [lo, hi]}" in capsys.readouterr().err

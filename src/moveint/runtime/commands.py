@@ -6,9 +6,10 @@ Wired into ``moveint.cli.build_parser`` with ``add_commands(sub, data_dir)``.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 
 
 def _play(args: argparse.Namespace) -> None:
@@ -46,7 +47,8 @@ def _export(args: argparse.Namespace) -> None:
 
     if args.format != "onnx":
         raise CheckpointError(f"unknown export format '{args.format}' (supported: onnx)")
-    path = export_onnx(args.run_dir, args.out, check=not args.no_check)
+    path = export_onnx(args.run_dir, args.out, check=not args.no_check,
+                       limits=_limits_arg(args.limits))
     print(f"wrote {path}: one reactive step (inputs window, h; outputs command, robot, alpha, "
           f"components, h_new){'' if args.no_check else '; onnxruntime matches PyTorch'}")
     print("  command = the first predicted frame clamped to the joint limits (if the dataset has "
@@ -54,6 +56,24 @@ def _export(args: argparse.Namespace) -> None:
     print(f"use it: ReactivePolicy.from_run({str(args.run_dir)!r}, backend='onnx'"
           f"{'' if args.out is None else f', onnx_path={str(path)!r}'})")
     _warn_unfinished(args.run_dir)
+
+
+def _limits_arg(text: str) -> object:
+    """``--limits``: "default", "none", or a JSON object {joint: [lo, hi]} (null: unbounded)."""
+    if text in ("default", "none"):
+        return None if text == "none" else "default"
+    import json
+
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"--limits {text!r}: not JSON ({exc}); give 'default', 'none' or e.g. "
+                          "'{\"joint_1\": [-2.94, 2.94]}' (radians, the run's joint names)") from exc
+    if not isinstance(value, dict) or not all(
+            isinstance(v, list) and len(v) == 2 for v in value.values()):
+        raise ConfigError(f"--limits {text!r}: expected an object {{joint: [lo, hi]}}")
+    return {k: (-math.inf if lo is None else float(lo), math.inf if hi is None else float(hi))
+            for k, (lo, hi) in value.items()}
 
 
 def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.ArgumentParser
@@ -89,4 +109,8 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
     ex.add_argument("--out", default=None, help="default: RUN_DIR/model.onnx")
     ex.add_argument("--no-check", action="store_true",
                     help="skip the onnxruntime-vs-PyTorch check after writing")
+    ex.add_argument("--limits", default="default",
+                    help="joint limits the graph clamps `command` to: 'default' (Pepper's table "
+                         "for Pepper datasets, none otherwise), 'none', or JSON "
+                         "'{\"joint\": [lo, hi], ...}' with the run's joint names")
     ex.set_defaults(func=_export)

@@ -129,9 +129,10 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
 
 
 def _limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | None) -> str:
-    """{joint: [lo, hi]} with null for an unbounded side (JSON has no infinity); "none"."""
+    """{joint: [lo, hi]} with null for an unbounded side (JSON has no infinity); "null" without
+    limits, so the entry is always valid JSON."""
     if lims is None:
-        return "none"
+        return "null"
     lo, hi = ([float(v) if np.isfinite(v) else None for v in a] for a in lims)
     return json.dumps({n: [a, b] for n, a, b in zip(names, lo, hi, strict=True)})
 
