@@ -560,3 +560,36 @@ def test_readme_robot_example_runs(tmp_path):
     exec(code.replace('"runs/pepper-s0"', repr(str(run))),  # noqa: S102
          {"tracker": tracker, "robot": Robot()})
     assert len(sent) >= 14
+
+
+def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
+    """With capture times, a silently dropped frame (or two) counts as missing, exactly as None;
+    stamp jitter under a quarter period (intervals within half a period of nominal) changes
+    nothing; stamps must increase."""
+    run = random_run(tmp_path)
+    frames = arm_motion(60)
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    rate = pol.convention.input_rate
+    dropped = {20, 35, 36}
+    ref = [pol.step(None if t in dropped else f) for t, f in enumerate(frames)]
+    pol.reset()
+    rng = np.random.default_rng(0)
+    got = {t: pol.step(f, stamp=100.0 + (t + rng.uniform(-0.2, 0.2)) / rate)
+           for t, f in enumerate(frames) if t not in dropped}
+    for t, r in got.items():
+        assert r.frame == ref[t].frame == t and r.filled == ref[t].filled
+        np.testing.assert_array_equal(r.window, ref[t].window)
+    assert got[21].filled == 1 and got[37].filled == 2
+    pol.reset()
+    plain = [pol.step(f) for f in frames]  # no stamps: as before
+    pol.reset()
+    jitter = [pol.step(f, stamp=(t + rng.uniform(-0.24, 0.24)) / rate) for t, f in enumerate(frames)]
+    for a, b in zip(plain, jitter, strict=True):
+        np.testing.assert_array_equal(a.window, b.window)
+    with pytest.raises(ObservationError, match="stamps must increase"):
+        pol.step(frames[0], stamp=0.0)
+    with pytest.raises(ObservationError, match="stamp=None after stamped frames"):
+        pol.step(frames[0])
+    pol.reset()
+    with pytest.raises(ObservationError, match="finite time"):
+        pol.step(frames[0], stamp=float("nan"))

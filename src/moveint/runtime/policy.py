@@ -287,6 +287,7 @@ class ReactivePolicy:
             self.initial_command.copy())
         self._last: np.ndarray | None = None  # the latest model output (read-only)
         self._held_reason = ""
+        self._stamp: float | None = None  # the previous frame's capture time (step(stamp=))
 
     @property
     def hidden_state(self) -> np.ndarray:
@@ -298,7 +299,8 @@ class ReactivePolicy:
         return self.model.name
 
     # -- per frame -----------------------------------------------------------------------------
-    def step(self, obs: Sequence[float] | np.ndarray | None) -> StepResult:
+    def step(self, obs: Sequence[float] | np.ndarray | None, stamp: float | None = None
+             ) -> StepResult:
         """One observation: ``len(self.layout)`` positions (m, dataset body frame) or None.
 
         Accepts a sequence, a numpy array (also ``(joints, 3)``) or a torch tensor (detached).
@@ -306,7 +308,14 @@ class ReactivePolicy:
         counted as a missing frame, like None: a loop that catches the error and goes on keeps
         its time base (the gap is filled from the next good frame). A first frame refused as
         millimetres (``check_units``) starts nothing; the next frame is checked again.
+
+        ``stamp``: the frame's capture time in seconds (any monotonic clock; give it for every
+        frame or for none). Frames a tracker dropped without sending None are then found: an
+        interval of k frame periods at ``input_rate`` (rounded: an interval within half a
+        period of nominal counts as one frame) counts k - 1 missing frames before this one,
+        exactly as if None had been sent.
         """
+        self._catch_up(stamp)
         self._frame += 1
         if obs is None:
             return self._missing("missing")
@@ -325,15 +334,17 @@ class ReactivePolicy:
             return self._missing("non-finite")
         return self._ingest(pos, pos, None)
 
-    def step_skeleton(self, joints: Mapping[str, Sequence[float] | None] | np.ndarray | None
-                      ) -> StepResult:
+    def step_skeleton(self, joints: Mapping[str, Sequence[float] | None] | np.ndarray | None,
+                      stamp: float | None = None) -> StepResult:
         """One tracker skeleton (``skeleton.JOINTS`` -> xyz) normalised by ``body_frame``.
 
-        As in ``step``, a skeleton that raises ``ObservationError`` counts as a missing frame.
+        As in ``step``, a skeleton that raises ``ObservationError`` counts as a missing frame,
+        and ``stamp`` (seconds) finds frames the tracker dropped silently.
         """
         if self.n_pos != 9:
             raise ObservationError(f"{self.info.name}: step_skeleton supports the right-arm "
                                    f"layout (9 positions); this dataset takes {self.n_pos}")
+        self._catch_up(stamp)
         self._frame += 1
         try:
             arr = skeleton_array(joints)
@@ -344,6 +355,33 @@ class ReactivePolicy:
         if not np.isfinite(arr).all():
             return self._missing("non-finite")
         return self._ingest(arr[:3].ravel() * self.body_frame.scale, arr, self.body_frame)
+
+    def _catch_up(self, stamp: float | None) -> None:
+        """Count the frames missed since the previous stamp (see ``step``) as missing."""
+        if stamp is None:
+            if self._stamp is not None:
+                raise ObservationError("stamp=None after stamped frames; give every frame its "
+                                       "capture time, or none (reset() starts over)")
+            return
+        try:
+            t = float(stamp)
+        except (TypeError, ValueError):
+            t = math.nan
+        if not math.isfinite(t):
+            raise ObservationError(f"stamp={stamp!r}: must be a finite time in seconds")
+        if self._stamp is not None:
+            if t <= self._stamp:
+                raise ObservationError(f"stamp {t!r} s is not after the previous frame's "
+                                       f"{self._stamp!r} s; stamps must increase (reset() "
+                                       "starts a new interaction)")
+            missed = round((t - self._stamp) * self.convention.input_rate) - 1
+            # past max_gap + 1 missed frames the window restarts anyway: no need to loop on
+            counted = min(missed, self.options.max_gap + 1)
+            for _ in range(counted):
+                self._frame += 1
+                self._missing("dropped (stamp)")
+            self._frame += max(0, missed - counted)
+        self._stamp = t
 
     def _reject(self, msg: str) -> ObservationError:
         """Count the rejected frame as missing (its time slot stays) and return the error."""
