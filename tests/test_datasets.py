@@ -425,3 +425,12 @@ def test_per_frame_labels_at_the_nuisi_path_name_the_file(tmp_path):
             DataError, match=r"nuisi/traj_data.npz\[train_labels\]: expected one action id per "
                              r"trajectory \(NuiSI layout\), found 5 per-frame"):
         mds.load("nuisi-hhi", "train", tmp_path)
+
+
+def test_short_handover_names_the_frames_it_needs():
+    """Handovers keep every 4th 120 Hz frame: 36 recorded frames give 9, one short of 2w."""
+    short = _walk(36, 39).reshape(36, 13, 3)
+    with pytest.raises(DataError, match=r"36 frames \(9 after resampling\).* record at least 37"):
+        formats.check_trajectory(short, "h", (13, 3), stride=4)
+    assert len(formats.check_trajectory(_walk(37, 39).reshape(37, 13, 3), "h", (13, 3),
+                                        stride=4)) == 37

@@ -21,7 +21,7 @@ from moveint.errors import DataError
 
 # Upstream index ranges per action (PROTOCOL.md §1): trajectories are sorted by action. NuiSI
 # files carry one label per trajectory, which the reader uses; its ranges are kept as the
-# published counts (evaluation.paper.published_counts).
+# published counts (registry.published_counts).
 RANGES = {
     "nuisi": {"train": (9, 17, 26, 33), "test": (3, 6, 9, 11)},
     "buetepage": {"train": (24, 54, 110, 149), "test": (7, 15, 29, 39)},
@@ -44,9 +44,9 @@ def _labelled_actions(labels: np.ndarray | None, n: int, n_actions: int) -> np.n
         return None
     if labels.dtype != object and labels.ndim == 1 and labels.dtype.kind in "biuf":
         ids = labels.astype(np.float64)
-        ok = np.isfinite(ids).all() and (ids == np.round(ids)).all()
-        ids = ids.astype(int) if ok else ids
-        return ids if ok and ((0 <= ids) & (ids < n_actions)).all() else None
+        whole = np.isfinite(ids).all() and (ids == np.round(ids)).all()
+        in_range = ((0 <= ids) & (ids < n_actions)).all()
+        return ids.astype(int) if whole and in_range else None
     out = []
     for o in labels:
         try:
@@ -93,9 +93,19 @@ def _key(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
     return arrays[key]
 
 
-def min_frames(w: int = WINDOW, factor: float | None = None) -> int:
-    """Fewest recorded frames that still give one sample: ``2w`` after resampling by ``factor``
-    (``floor(factor T) >= 2w``), e.g. 50 frames of a 100 Hz recording resampled to 20 Hz."""
+def kept_frames(n: int, factor: float | None = None, stride: int | None = None) -> int:
+    """Frames left of ``n`` recorded ones: ``floor(factor n)`` after resampling by ``factor``
+    (PROTOCOL.md §2), ``ceil(n / stride)`` when every ``stride``-th frame is kept."""
+    if stride is not None:
+        return -(-n // stride)
+    return n if factor is None else int(np.floor(factor * n))
+
+
+def min_frames(w: int = WINDOW, factor: float | None = None, stride: int | None = None) -> int:
+    """Fewest recorded frames that still give one sample (``2w`` kept frames, ``kept_frames``),
+    e.g. 50 frames of a 100 Hz recording resampled to 20 Hz, 37 of 120 Hz taken every 4th."""
+    if stride is not None:
+        return stride * (2 * w - 1) + 1
     if factor is None:
         return 2 * w
     t = int(np.ceil(2 * w / factor))
@@ -107,9 +117,11 @@ def min_frames(w: int = WINDOW, factor: float | None = None) -> int:
 
 
 def check_trajectory(x: np.ndarray, where: str, columns: int | tuple[int, ...],
-                     w: int = WINDOW, factor: float | None = None) -> np.ndarray:
+                     w: int = WINDOW, factor: float | None = None,
+                     stride: int | None = None) -> np.ndarray:
     """Validate one raw trajectory: numeric, expected trailing shape, finite, long enough for
-    one sample (``2w`` frames, counted after resampling by ``factor`` when given)."""
+    one sample (``2w`` frames, counted after resampling by ``factor`` or taking every
+    ``stride``-th frame when given)."""
     try:
         x = np.asarray(x)
         if x.dtype == object:  # equal-length trajectories saved as one (N, T, D) object array
@@ -129,9 +141,10 @@ def check_trajectory(x: np.ndarray, where: str, columns: int | tuple[int, ...],
         raise DataError(f"{where}: non-finite value ({x.reshape(len(x), -1)[frame, col]}) at "
                         f"frame {frame}, column {col} ({int(bad.any(1).sum())} bad frames); "
                         "interpolate or drop those frames before training")
-    need = min_frames(w, factor)
+    need = min_frames(w, factor, stride)
     if len(x) < need:
-        after = "" if factor is None else f" ({int(np.floor(factor * len(x)))} after resampling)"
+        after = ("" if factor is None and stride is None
+                 else f" ({kept_frames(len(x), factor, stride)} after resampling)")
         raise DataError(f"{where}: {len(x)} frames{after}, shorter than two windows "
                         f"(2 x {w}); it gives no (input, target) sample; remove it or record "
                         f"at least {need} frames")
@@ -217,16 +230,12 @@ def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Tra
     out = []
     for i in range(data.shape[1]):
         where = f"{path}[{split}_data][:, {i}]"
-        giver = check_trajectory(data[0, i], where + " (giver)", (len(names), 3))
-        receiver = check_trajectory(data[1, i], where + " (receiver)", (len(names), 3))
+        giver = check_trajectory(data[0, i], where + " (giver)", (len(names), 3), stride=4)
+        receiver = check_trajectory(data[1, i], where + " (receiver)", (len(names), 3), stride=4)
         if len(giver) != len(receiver):
             raise DataError(f"{where}: giver has {len(giver)} frames, receiver {len(receiver)}")
         g = giver[::4, cols].reshape(-1, 18)
         r = receiver[::4, cols].reshape(-1, 18)
-        if len(g) < 2 * WINDOW:  # every 4th frame: ceil(T / 4) >= 2w
-            raise DataError(f"{where}: {len(giver)} frames ({len(g)} at 30 Hz), shorter than "
-                            f"two windows (2 x {WINDOW}); it gives no (input, target) sample; "
-                            f"remove it or record at least {4 * (2 * WINDOW - 1) + 1} frames")
         out.append(Trajectory(human=with_velocity(r), robot=with_velocity(g),
                               action=int(actions[i]), index=i))
     return out

@@ -150,7 +150,7 @@ def get_spec(name: str) -> DatasetSpec:
 def info(name: str) -> DatasetInfo:
     """The ``DatasetInfo`` of a registered dataset, or of an own-demonstrations ``.npz`` path."""
     if demos.is_demos_path(name):
-        return demos.parse_info(*_demos_file(name))
+        return _demos_info(*_demos_file(name))
     return get_spec(name).info
 
 
@@ -169,7 +169,7 @@ def data_record(info_: DatasetInfo) -> dict:
     """
     rec: dict = {"file": info_.file, "sha256": info_.sha256}
     if info_.name in REGISTRY:
-        rec["published_sha256"] = REGISTRY[info_.name].info.sha256
+        rec["published_sha256"] = published_sha256(info_.name)
     if info_.name not in names():
         rec["info"] = demos.info_to_dict(info_)
     return rec
@@ -276,17 +276,46 @@ def _read_file(path: Path) -> _Read:
     return _read_cached(str(path), (st.st_mtime_ns, st.st_size))
 
 
-def _demos_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], Path]:
-    """A demos file's arrays, through the same cache as the upstream files."""
+def _demos_file(path: str | os.PathLike) -> tuple[_Read, Path]:
+    """A demos file's arrays and sha256, through the same cache as the upstream files."""
     path = Path(path).absolute()  # runs store this path: valid from any working directory
     if not path.is_file():
         raise DataError(f"{path}: no such file (own demonstrations are written with "
                         "moveint.datasets.save_demos)")
-    return _read_file(path).arrays, path
+    return _read_file(path), path
+
+
+def _demos_info(read: _Read, path: Path) -> DatasetInfo:
+    """A demos file's ``DatasetInfo``, with the sha256 of its bytes (as for upstream files)."""
+    return replace(demos.parse_info(read.arrays, path), sha256=read.sha256)
+
+
+def _folder(info_: DatasetInfo) -> str:
+    """The upstream folder of a registered file (``nuisi``, ``buetepage``, ...): its key in
+    ``formats.RANGES``."""
+    return Path(info_.file or "").parent.name
+
+
+def published_counts(name: str, split: str) -> dict[str, int] | None:
+    """Trajectories per action of ``split`` in the published file of ``name`` (PROTOCOL.md §1
+    index ranges, ``formats.RANGES``), or None for a dataset without one. Table II was measured
+    on these test splits, so its values only compare with a run scored on the same ones."""
+    if name not in REGISTRY:
+        return None
+    info_ = REGISTRY[name].info
+    ends = formats.RANGES.get(_folder(info_), {}).get(split)
+    if ends is None:
+        return None
+    return dict(zip(info_.action_names, np.diff((0, *ends)).tolist(), strict=True))
+
+
+def published_sha256(name: str) -> str | None:
+    """sha256 of the published file of ``name`` (PROTOCOL.md §1), or None if none is known."""
+    return REGISTRY[name].info.sha256 if name in REGISTRY else None
 
 
 def _published_sizes() -> dict[str, tuple[int, int]]:
-    """Published (train, test) trajectory counts per upstream file (PROTOCOL.md §1)."""
+    """Published (train, test) trajectory counts per upstream folder (PROTOCOL.md §1)."""
     return {f: (r["train"][-1], r["test"][-1]) for f, r in formats.RANGES.items()}
 
 
@@ -316,12 +345,12 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
     info_ = spec.info
     if info_.sha256 is not None and read.sha256 == info_.sha256:
         return
-    published, folder = _published_sizes(), Path(info_.file or "").parent.name
+    published, folder = _published_sizes(), _folder(info_)
     sizes = _file_sizes(spec, read.arrays)
     others = [f for f, n in published.items() if f != folder and n == sizes]
     if sizes is not None and published.get(folder) not in (None, sizes) and others:
         other = others[0]
-        users = [n for n, s in REGISTRY.items() if Path(s.info.file or "").parent.name == other]
+        users = [n for n, s in REGISTRY.items() if _folder(s.info) == other]
         same = [n for n in users if REGISTRY[n].info.sha256 == read.sha256]
         exact = f"; byte for byte the published '{same[0]}' file" if same else ""
         want = published[folder]
@@ -361,9 +390,9 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
     ``name`` may also be the path of an own-demonstrations ``.npz`` (``save_demos``).
     """
     if demos.is_demos_path(name):
-        arrays, path = _demos_file(name)
-        info_ = replace(demos.parse_info(arrays, path), sha256=_read_file(path).sha256)
-        return InteractionDataset(info_, split, demos.trajectories(arrays, info_, split, path))
+        read, path = _demos_file(name)
+        info_ = _demos_info(read, path)
+        return InteractionDataset(info_, split, demos.trajectories(read.arrays, info_, split, path))
     spec = get_spec(name)
     if split not in SPLITS:
         raise DataError(f"unknown split '{split}' for '{name}'; use one of {SPLITS} (the "

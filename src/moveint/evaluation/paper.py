@@ -7,11 +7,9 @@ rows are rad^2 (the paper's "rad").
 from __future__ import annotations
 
 from collections.abc import Mapping
-from pathlib import Path
 
-import numpy as np
-
-from moveint.datasets import formats, registry
+# the published files' facts live with the data (PROTOCOL.md §1); re-exported for callers here
+from moveint.datasets.registry import published_counts, published_sha256
 
 METHODS = ("mild", "buetepage", "moveint")
 
@@ -71,24 +69,6 @@ ORIGINAL_FROM_SCRATCH: dict[str, dict[str, float]] = {
     "nuisi-hhi": {_W: 0.504, _H: 0.205, _R: 1.124, _P: 0.716},
     "buetepage-yumi": {_W: 0.343, _H: 0.099, _R: 0.206, _P: 0.186},
 }
-
-
-def published_counts(dataset: str, split: str) -> dict[str, int] | None:
-    """Trajectories per action of ``split`` in the published file of ``dataset`` (PROTOCOL.md §1
-    index ranges, ``formats.RANGES``), or None for a dataset without one. Table II was measured
-    on these test splits, so its values only compare with a run scored on the same ones."""
-    if dataset not in registry.names():
-        return None
-    info = registry.info(dataset)
-    ends = formats.RANGES.get(Path(info.file or "").parent.name, {}).get(split)
-    if ends is None:
-        return None
-    return dict(zip(info.action_names, np.diff((0, *ends)).tolist(), strict=True))
-
-
-def published_sha256(dataset: str) -> str | None:
-    """sha256 of the published file of ``dataset`` (PROTOCOL.md §1), or None if none is known."""
-    return registry.info(dataset).sha256 if dataset in registry.names() else None
 
 
 def paper_note(dataset: str, split: str, counts: Mapping[str, int], sha256: str | None = None) -> str:

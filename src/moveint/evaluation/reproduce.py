@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 
 from moveint.datasets import name_of
-from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
@@ -48,13 +47,9 @@ def _fit_one(method: str, dataset: str, run: str, seed: int, epochs: int,
 
 def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any]) -> None:
     """Raise unless ``run`` was trained with ``seed``, ``epochs`` and the settings ``kw`` (those
-    it records): the rule for re-using a run as one seed of a setting."""
-    saved = ck.load_json(run / ck.CONFIG).get("train", {})
-    want = {"seed": seed, "epochs": epochs, **kw}
-    diff = {k: (saved.get(k), v) for k, v in want.items() if k in saved and saved[k] != v}
-    if diff:
-        raise CheckpointError(f"{run} exists with other training settings {diff} (saved, asked); "
-                              "remove it or use another --out root")
+    it records): checked before any worker starts; the method's fit checks every setting."""
+    ck.check_settings(run, ck.load_json(run / ck.CONFIG).get("train", {}),
+                      {"seed": seed, "epochs": epochs, **kw})
 
 
 def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,

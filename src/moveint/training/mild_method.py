@@ -186,10 +186,10 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     run = Path(run_dir)
     ds = load(dataset, "train", data_dir)
     r = _Run(run, resume, ds.name)
-    if r.saved is not None:
-        ck.check_settings(run, r.saved["train"], MILDTrain(
-            seed=seed, epochs=epochs, lr=lr, val_fraction=val_fraction,
-            num_threads=num_threads).to_dict())
+    tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, val_fraction=val_fraction,
+                   num_threads=num_threads)
+    if r.saved is not None:  # continue or re-use it only with its own settings
+        ck.check_settings(run, r.saved["train"], tr.to_dict())
         if model_kw:
             ck.check_settings(run, r.saved["model"], model_kw, "model settings")
         cfg = M.MILDConfig.from_dict(r.saved["model"])
@@ -199,8 +199,6 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
         cfg = M.MILDConfig(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim,
                            stage="hhi", shared=shared, num_actions=len(ds.info.action_names),
                            dataset=ds.name, window=ds.info.window, **model_kw)
-        tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, val_fraction=val_fraction,
-                       num_threads=num_threads)
     if r.finished:
         return run
     require_every_action(ds, "MILD", "learns one HMM per action")
@@ -317,18 +315,16 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     run = Path(run_dir)
     ds = load(dataset, "train", data_dir)
     r = _Run(run, resume, ds.name)
-    if r.saved is not None:
-        ck.check_settings(run, r.saved["train"], MILDTrain(
-            seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
-            val_fraction=val_fraction, num_threads=num_threads).to_dict())
+    tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
+                   val_fraction=val_fraction, num_threads=num_threads)
+    if r.saved is not None:  # continue or re-use it only with its own settings
+        ck.check_settings(run, r.saved["train"], tr.to_dict())
         if r.finished:
             return run
         tr = MILDTrain.from_dict(r.saved["train"])
         hm = r.saved["human_model"]
         hhi_path, hhi_dataset = Path(hm["run"]), hm["dataset"]
     else:
-        tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
-                       val_fraction=val_fraction, num_threads=num_threads)
         hhi_dataset = hhi_dataset or DEFAULT_HHI.get(ds.name, dataset)  # own data: itself
         hhi_path = Path(hhi_run) if hhi_run is not None else run.parent / f"mild-hhi-seed{seed}"
     deviation = [FROM_SCRATCH] if hhi_dataset == "nuisi-hhi" else []

@@ -21,10 +21,11 @@ from PIL import Image
 
 import moveint
 from moveint.datasets import InteractionDataset
-from moveint.errors import CheckpointError, MoveintError
+from moveint.errors import MoveintError
 from moveint.evaluation.evaluate import EvalResult, score
 from moveint.evaluation.paper import paper_value
-from moveint.evaluation.reproduce import SeedSummary, check_reusable, summarise
+from moveint.evaluation.reproduce import SeedSummary, summarise
+from moveint.training import checkpoint as ck
 from moveint.training.methods import load_predictor
 from moveint.viz.data import from_prediction, load_split, resolve_data_dir
 from moveint.viz.figures import figure_for, plot_training_curves
@@ -188,19 +189,21 @@ def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
     return _table(head, out, note)
 
 
-# Where and how fast a run was trained, not what was trained: runs differing only here pool.
-_EXECUTION_ONLY = ("seed", "device", "num_threads", "gru_backend")
-
-
 def _seed(rep: RunReport) -> object:
     return (rep.config.get("train") or {}).get("seed")
+
+
+def _differing(a: dict, b: dict, skip: frozenset[str] | set[str] = frozenset()) -> str:
+    """``"k a vs b, ..."`` for the keys both dicts hold with other values (``skip`` aside)."""
+    keys = sorted(k for k in a.keys() & b.keys() if k not in skip and a[k] != b[k])
+    return ", ".join(f"{k} {a[k]} vs {b[k]}" for k in keys)
 
 
 def _not_poolable(rep: RunReport, ref: RunReport) -> str:
     """Why ``rep`` is not another seed of ``ref``'s setting, or "" if it is.
 
-    Training settings are compared by ``reproduce``'s rule for re-using a run (a key counts only
-    where both configs store it), so `moveint report` pools exactly what `moveint reproduce` would.
+    Settings are compared as a run is re-used (``checkpoint.check_settings``): a key counts only
+    where both configs store it, and how a run was computed (``EXECUTION_ONLY``) does not count.
     """
     a, b = rep.config, ref.config
     if (rep.result.dataset, rep.result.method) != (ref.result.dataset, ref.result.method):
@@ -208,20 +211,12 @@ def _not_poolable(rep: RunReport, ref: RunReport) -> str:
     sha_a, sha_b = (a.get("data") or {}).get("sha256"), (b.get("data") or {}).get("sha256")
     if sha_a and sha_b and sha_a != sha_b:
         return "another data file (sha256)"
-    ma, mb = a.get("model") or {}, b.get("model") or {}
-    model = sorted(k for k in ma.keys() & mb.keys() if ma[k] != mb[k])
+    model = _differing(a.get("model") or {}, b.get("model") or {})
     if model:
-        return ("other model settings (this run's vs that one's): "
-                + ", ".join(f"{k} {ma[k]} vs {mb[k]}" for k in model))
-    ta = a.get("train") or {}
-    want = {k: v for k, v in (b.get("train") or {}).items() if k not in _EXECUTION_ONLY}
-    try:  # its own seed and epochs as defaults; ``want`` (the reference's) overrides the epochs
-        check_reusable(rep.run, _seed(rep), ta.get("epochs"), want)
-    except CheckpointError as exc:  # name the differing settings in the report's own words
-        diff = sorted(k for k in want if k in ta and ta[k] != want[k])
-        return ("other training settings (this run's vs that one's): "
-                + ", ".join(f"{k} {ta[k]} vs {want[k]}" for k in diff)
-                if diff else str(exc))
+        return f"other model settings (this run's vs that one's): {model}"
+    train = _differing(a.get("train") or {}, b.get("train") or {}, ck.EXECUTION_ONLY | {"seed"})
+    if train:
+        return f"other training settings (this run's vs that one's): {train}"
     if _seed(rep) is None or _seed(ref) is None:
         return "no training seed in config.json (an imported checkpoint?), so not a known other seed"
     return ""
