@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from moveint import activations as acts
 from moveint.datasets import load, registry
 from moveint.datasets.transforms import resample, with_velocity
 from moveint.errors import MoveintError
@@ -195,8 +196,9 @@ def test_rate_conventions():
         rate_convention(pep, 15.0)
 
 
-@pytest.mark.parametrize("over", [{}, {"activation": "relu"}, {"activation": "tanh"},
-                                  {"activation": "elu", "head_activation": True},
+@pytest.mark.parametrize("over", [{}, *({"activation": a, "head_activation": True,
+                                       "decoder_output_activation": True}
+                                      for a in acts.NAMES if a != "leaky_relu"),
                                   {"head_activation": True, "decoder_output_activation": True},
                                   {"hidden": (80, 40), "latent_dim": 10, "num_components": 4},
                                   {"hidden": (30, 25, 12), "num_components": 2}])
@@ -217,6 +219,31 @@ def test_kernels_match_torch_for_every_architecture(tmp_path, over):
         want = ref(x, h)
         for step in steps:
             np.testing.assert_allclose(step(x, h), want, atol=2e-6, rtol=1e-5)
+
+
+@pytest.mark.parametrize("name", acts.NAMES)
+def test_each_activation_matches_torch_elementwise(name):
+    """Runtime activations (numba scalar, numpy) = torch.nn's module, including the tails."""
+    from moveint.models.blocks import activation
+    from moveint.runtime import kernels
+
+    s = np.concatenate([np.linspace(-40, 40, 801), [-800.0, -25.0, 19.99, 20.01, 25.0, 800.0]])
+    want = activation(name)(torch.as_tensor(s, dtype=torch.float64)).numpy()
+    np.testing.assert_allclose(kernels._NP_ACT[name](s), want, rtol=1e-12, atol=1e-12)
+    if HAVE_NUMBA:
+        code = kernels.ACTIVATION_CODES[name]
+        got = np.array([kernels._act(float(v), code) for v in s])
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert activation(acts.TORCH_NAMES[name]).__class__ is activation(name).__class__
+
+
+def test_unknown_and_parametric_activations_are_refused_with_the_choices():
+    from moveint.models.blocks import activation
+
+    with pytest.raises(ValueError, match="learns its negative slope"):
+        activation("PReLU")
+    with pytest.raises(ValueError, match=r"choose one of .*leaky_relu \(LeakyReLU\)"):
+        activation("swish2")
 
 
 def test_fast_ops_agree_with_their_numpy_fallbacks():

@@ -19,26 +19,31 @@ from moveint.training.moveint_method import load_model
 
 
 class OriginalLayout(nn.Module):
-    """The layout PROTOCOL.md §7 describes, written from that text (not from our model)."""
+    """The layout PROTOCOL.md §7 describes, written from that text (not from our model).
 
-    def __init__(self, I: int, O: int, Z: int = 5, N: int = 3, hidden=(40, 20)) -> None:  # noqa: E741
+    Like the original code, each network holds ONE activation instance (``getattr(nn, name)()``)
+    reused after every layer: the human side's and the robot side's.
+    """
+
+    def __init__(self, I: int, O: int, Z: int = 5, N: int = 3, hidden=(40, 20),  # noqa: E741
+                 act: str = "LeakyReLU") -> None:
         super().__init__()
         h1, h2 = hidden
         self.N, self.Z = N, Z
         self.human_encoder = nn.Module()
         he = self.human_encoder
-        he.human_encoder = nn.Sequential(nn.Linear(I, h1), nn.LeakyReLU(), nn.Linear(h1, h2),
-                                         nn.LeakyReLU())
-        he.human_mean = nn.Sequential(nn.Linear(h2, N * Z), nn.LeakyReLU())
-        he.human_logstd = nn.Sequential(nn.Linear(h2, N * Z), nn.LeakyReLU())
+        he.activation = ha = getattr(nn, act)()
+        self.activation = ra = getattr(nn, act)()
+        he.human_encoder = nn.Sequential(nn.Linear(I, h1), ha, nn.Linear(h1, h2), ha)
+        he.human_mean = nn.Sequential(nn.Linear(h2, N * Z), ha)
+        he.human_logstd = nn.Sequential(nn.Linear(h2, N * Z), ha)
         he.human_rnn = nn.GRU(h2, N * Z, num_layers=1, batch_first=True)
         he.segment_logits = nn.Sequential(nn.Linear(N * Z, N), nn.Softmax(-1))
-        self.robot_encoder = nn.Sequential(nn.Linear(O, h1), nn.LeakyReLU(), nn.Linear(h1, h2),
-                                           nn.LeakyReLU())
-        self.robot_mean = nn.Sequential(nn.Linear(h2, Z), nn.LeakyReLU())
+        self.robot_encoder = nn.Sequential(nn.Linear(O, h1), ra, nn.Linear(h1, h2), ra)
+        self.robot_mean = nn.Sequential(nn.Linear(h2, Z), ra)
         self.robot_std = nn.Linear(h2, Z)
-        self.robot_decoder = nn.Sequential(nn.Linear(Z, h2), nn.LeakyReLU(), nn.Linear(h2, h1),
-                                           nn.LeakyReLU(), nn.Linear(h1, O), nn.LeakyReLU())
+        self.robot_decoder = nn.Sequential(nn.Linear(Z, h2), ra, nn.Linear(h2, h1), ra,
+                                           nn.Linear(h1, O), ra)
 
     @torch.no_grad()
     def predict(self, x: torch.Tensor) -> torch.Tensor:
@@ -52,15 +57,15 @@ class OriginalLayout(nn.Module):
 
 
 def write_original(path, I=90, O=20, dataset="NuiSIPepper", seed=0, Z=5, N=3, hidden=(40, 20),  # noqa: ANN001, E741
-                   **args_over):
+                   activation="LeakyReLU", **args_over):
     torch.manual_seed(seed)
-    model = OriginalLayout(I, O, Z, N, hidden)
+    model = OriginalLayout(I, O, Z, N, hidden, activation)
     with torch.no_grad():  # push the decoder's output into both LeakyReLU regions
         model.robot_decoder[4].bias.add_(torch.tensor([0.3, -0.3]).repeat(O // 2))
     opt = torch.optim.AdamW(model.parameters(), lr=5e-4)
     args = argparse.Namespace(results="./logs/x", seed=1234, dataset=dataset, model="RMDVAE",
                               latent_dim=Z, num_components=N, std_reg=1e-6, hidden_sizes=list(hidden),
-                              ckpt=None, activation="LeakyReLU", grad_clip=None, epochs=400,
+                              ckpt=None, activation=activation, grad_clip=None, epochs=400,
                               lr=5e-4, mce_samples=10, beta=0.001)
     for k, v in args_over.items():
         setattr(args, k, v)
@@ -98,6 +103,58 @@ def test_import_other_sizes(tmp_path, Z, N, hidden):  # noqa: N803
     assert tuple(cfg["model"]["hidden"]) == hidden
     x = torch.randn(25, 90) * 0.3
     torch.testing.assert_close(model.predict(x)["robot"], ref.predict(x), atol=1e-5, rtol=1e-5)
+
+
+@pytest.mark.parametrize("act", ["Tanh", "GELU", "SiLU", "Softplus", "ELU"])
+def test_import_other_activations(tmp_path, act):
+    """args.activation is any torch.nn class name in the original code; the runtime runs it too."""
+    ref = write_original(tmp_path / "a.pth", activation=act)
+    run = import_checkpoint(tmp_path / "a.pth", None, tmp_path / "run")
+    model, cfg = load_model(run)
+    x = torch.randn(30, 90) * 0.3
+    torch.testing.assert_close(model.predict(x)["robot"], ref.predict(x), atol=1e-5, rtol=1e-5)
+    pol = ReactivePolicy.from_run(run, "numpy", limits=None)
+    frames = np.random.default_rng(0).normal(0, 0.1, (12, 9))
+    got = [r.window.reshape(-1) for r in pol.run(frames) if r.updated]
+    feats = np.concatenate([frames, np.diff(frames, axis=0, prepend=frames[:1])], 1)
+    windows = torch.as_tensor(np.stack([feats[k:k + 5].reshape(-1) for k in range(8)]),
+                              dtype=torch.float32)
+    np.testing.assert_allclose(np.stack(got), ref.predict(windows).numpy(), atol=1e-5)
+
+
+def test_prelu_checkpoint_is_refused_by_name_not_misparsed(tmp_path):
+    """PReLU's learned slopes (1-D '.weight' tensors) used to be counted as hidden layers."""
+    write_original(tmp_path / "p.pth", activation="PReLU")
+    with pytest.raises(CheckpointError, match=r"p\.pth: args.activation = 'PReLU'.*learned "
+                       r"activation parameters.*learns its negative slope"):
+        import_checkpoint(tmp_path / "p.pth", None, tmp_path / "run")
+    # the same weights with args.activation missing: still recognised from the tensors
+    write_original(tmp_path / "q.pth", activation="PReLU", dataset="NuiSIPepper")
+    obj = torch.load(tmp_path / "q.pth", weights_only=False)
+    del obj["args"].activation
+    torch.save(obj, tmp_path / "q.pth")
+    with pytest.raises(CheckpointError, match="learned activation parameters"):
+        import_checkpoint(tmp_path / "q.pth", None, tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+
+
+def test_numpy_scalars_in_args_are_read(tmp_path):
+    """np.int64 / np.float64 values in args (a config read with numpy) load safely."""
+    ref = write_original(tmp_path / "n.pth", latent_dim=np.int64(5), num_components=np.int64(3),
+                         std_reg=np.float64(1e-6), hidden_sizes=[np.int64(40), np.int32(20)],
+                         epochs=np.int64(7))
+    run = import_checkpoint(tmp_path / "n.pth", None, tmp_path / "run")
+    model, cfg = load_model(run)
+    assert cfg["imported"]["args"]["epochs"] == 7 and cfg["imported"]["args"]["hidden_sizes"] == [40, 20]
+    x = torch.randn(10, 90) * 0.3
+    torch.testing.assert_close(model.predict(x)["robot"], ref.predict(x), atol=1e-5, rtol=1e-5)
+
+
+def test_single_type_handover_names_its_dataset(tmp_path):
+    write_original(tmp_path / "u.pth", I=180, O=180, dataset="UnimanualHandover")
+    with pytest.raises(CheckpointError, match="'UnimanualHandover' is not one we know.*those of "
+                       "handover-hhi"):
+        import_checkpoint(tmp_path / "u.pth", None, tmp_path / "run")
 
 
 def test_import_cli_then_evaluate_and_play(tmp_path, data_dir, capsys):

@@ -185,3 +185,53 @@ def test_cli_unfinished_run_resume_flags_and_bad_settings(tmp_path, kill_trainin
                  "--epochs", "0"]) == 2
     assert "TrainConfig.epochs = 0: must be a whole number >= 1" in capsys.readouterr().err
     assert not (tmp_path / "z").exists()
+
+
+def test_val_fraction_zero_trains_on_everything_and_keeps_the_last_epoch(tmp_path, capsys):
+    """--val-fraction 0 is the original code's protocol: no hold-out, last epoch is the model."""
+    ds = mds.load("synthetic", "train")
+    fit, val = mds.split_validation(ds, 0.0)
+    assert len(val) == 0 and len(fit) == len(ds)
+    run = tmp_path / "all"
+    assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "2",
+                 "--val-fraction", "0", "--no-eval"]) == 0
+    cfg = json.loads((run / ck.CONFIG).read_text())
+    assert cfg["train"]["val_fraction"] == 0 and cfg["splits"]["val"] == []
+    assert sorted(cfg["splits"]["fit"]) == list(range(len(ds)))
+    best, last = _weights(run, ck.BEST), _weights(run, ck.LAST)
+    assert all(torch.equal(best[k], last[k]) for k in best)
+    rows = [json.loads(line) for line in (run / ck.HISTORY).read_text().splitlines()]
+    assert [r["val_error"] for r in rows] == [None, None] and rows[-1]["best_epoch"] == 1
+    capsys.readouterr()
+    # nothing to select on: patience / refit are refused before a run directory is written
+    assert main(["train", "--dataset", "synthetic", "--out", str(tmp_path / "p"), "--epochs", "2",
+                 "--val-fraction", "0", "--patience", "3"]) == 2
+    assert "val_fraction = 0 holds out no validation" in capsys.readouterr().err
+    assert not (tmp_path / "p").exists()
+
+
+def test_cli_init_from_checks_the_source_first_and_resume_does_not_need_it(tmp_path, capsys,
+                                                                           kill_training):
+    src = tmp_path / "src"
+    assert main(["train", "--dataset", "synthetic", "--out", str(src), "--epochs", "1",
+                 "--no-eval"]) == 0
+    capsys.readouterr()
+    assert main(["train", "--dataset", "synthetic", "--out", str(tmp_path / "bad"), "--epochs", "1",
+                 "--init-from", str(tmp_path / "nowhere")]) == 2
+    assert f"{tmp_path / 'nowhere'}: no model.safetensors to initialise from" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+    # a run started from src: its first epoch starts at src's weights, recorded in config.json
+    revive = kill_training(2)  # stops during epoch 1, after epoch 0 was saved
+    run = tmp_path / "warm"
+    assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "3",
+                 "--init-from", str(src), "--no-eval"]) == 130
+    revive()
+    assert ck.load_json(run / ck.CONFIG)["train"]["init_from"] == str(src)
+    import shutil
+
+    shutil.rmtree(src)  # resuming continues from the run's own weights, not from src
+    assert main(["train", "--resume", str(run), "--no-eval"]) == 0
+    assert ck.load_state(run / ck.STATE)["finished"]
+    ref = train("synthetic", tmp_path / "again", config=TrainConfig(epochs=3), progress=False,
+                tensorboard=False)
+    assert not torch.equal(_weights(ref)["robot_decoder.4.weight"], _weights(run)["robot_decoder.4.weight"])

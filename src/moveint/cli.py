@@ -82,13 +82,16 @@ DATASET_HELP = ("a registered dataset (`moveint data list`) or the path of an ow
 
 
 # `moveint train` flags that set a TrainConfig field (None: not given on the command line)
-TRAIN_FLAGS = ("epochs", "seed", "lr", "patience", "device", "refit")
+TRAIN_FLAGS = ("epochs", "seed", "lr", "patience", "device", "refit", "val_fraction", "init_from")
 
 
 def _train_config(args: argparse.Namespace):  # noqa: ANN202
     from moveint.training import TrainConfig
 
-    return TrainConfig(**{k: getattr(args, k) for k in TRAIN_FLAGS if getattr(args, k) is not None})
+    kw = {k: getattr(args, k) for k in TRAIN_FLAGS if getattr(args, k) is not None}
+    if "init_from" in kw:  # recorded with the run: absolute, so it names the source from anywhere
+        kw["init_from"] = str(Path(kw["init_from"]).resolve())
+    return TrainConfig(**kw)
 
 
 def _check_resume_flags(args: argparse.Namespace) -> None:
@@ -96,7 +99,7 @@ def _check_resume_flags(args: argparse.Namespace) -> None:
     from moveint.training import checkpoint as ck
 
     saved = ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {})
-    clash = [f"--{k} {getattr(args, k)} (the run has {saved.get(k)})" for k in TRAIN_FLAGS
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {saved.get(k)})" for k in TRAIN_FLAGS
              if getattr(args, k) is not None and getattr(args, k) != saved.get(k)]
     if clash:
         raise ConfigError(f"{args.resume}: --resume continues the run with its own settings; "
@@ -233,6 +236,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--refit", action="store_true", default=None,
                     help="after selecting the epoch count on the validation split, retrain on all "
                          "training trajectories for that many epochs (twice the time)")
+    tr.add_argument("--val-fraction", type=float, default=None,
+                    help="share of each action's training trajectories held out for model "
+                         "selection (default 0.15); 0 trains on all of them and keeps the last "
+                         "epoch, as the original code did")
+    tr.add_argument("--init-from", metavar="RUN_DIR", default=None,
+                    help="start from another run's weights where names and shapes match (e.g. a "
+                         "nuisi-hhi run for nuisi-pepper: the human MDN and inner robot layers)")
     tr.add_argument("--no-eval", action="store_true", help="skip the test evaluation at the end")
     tr.set_defaults(func=_train)
 

@@ -128,7 +128,8 @@ def split_validation(dataset: InteractionDataset, fraction: float = 0.15, seed: 
     """Carve a validation split out of training trajectories, per action (stratified).
 
     Each action keeps at least one training trajectory and gives ``round(fraction * n)``
-    trajectories (at least 1 when it has 3 or more) to validation. The choice depends only on
+    trajectories (at least 1 when it has 3 or more) to validation; ``fraction = 0`` holds out
+    nothing (an empty validation split: train on everything). The choice depends only on
     ``seed`` (not the training seed), so every run and every method validates on the same
     trajectories. Returns (fit, val).
     """
@@ -141,7 +142,7 @@ def split_validation(dataset: InteractionDataset, fraction: float = 0.15, seed: 
     for a in np.unique(actions):
         idx = np.flatnonzero(actions == a)
         n_val = int(round(fraction * len(idx)))
-        if len(idx) >= 3:
+        if len(idx) >= 3 and fraction > 0:
             n_val = max(n_val, 1)
         n_val = min(n_val, len(idx) - 1)
         chosen = set(rng.permutation(idx)[:n_val].tolist())

@@ -7,14 +7,15 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-ACTIVATIONS = {"leaky_relu": nn.LeakyReLU, "relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+from moveint import activations as acts
 
 
 def activation(name: str) -> nn.Module:
-    key = name.lower().replace("leakyrelu", "leaky_relu")
-    if key not in ACTIVATIONS:
-        raise ValueError(f"unknown activation '{name}'; choose one of {sorted(ACTIVATIONS)}")
-    return ACTIVATIONS[key]()
+    """The ``torch.nn`` module (with its default constants) of an activation name.
+
+    Names as in :mod:`moveint.activations` ("leaky_relu" or the torch class name "LeakyReLU").
+    """
+    return getattr(nn, acts.TORCH_NAMES[acts.canonical(name)])()
 
 
 def mlp(sizes: Sequence[int], act: str = "leaky_relu", last_activation: bool = True

@@ -18,8 +18,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.special
 
-from moveint.runtime.weights import ACTIVATION_CODES, ELU_ALPHA, LEAKY_SLOPE, Dense, PolicyWeights
+from moveint import activations as acts
+from moveint.runtime.weights import ACTIVATION_CODES, Dense, PolicyWeights
 
 try:
     import numba
@@ -64,15 +66,50 @@ def pack(w: PolicyWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.asarray(meta, dtype=np.int64))
 
 
+# layer-table codes, written out so numba compiles them as constants (its cache does not see a
+# change in another module); checked against weights.ACTIVATION_CODES right here
+_CODES = {"none": 0, "leaky_relu": 1, "relu": 2, "relu6": 3, "tanh": 4, "sigmoid": 5, "elu": 6,
+          "celu": 7, "selu": 8, "gelu": 9, "silu": 10, "mish": 11, "softplus": 12, "softsign": 13,
+          "hardtanh": 14}
+assert _CODES == ACTIVATION_CODES, "kernels._act is out of step with moveint.activations"
+
+
+def _sigmoid(s: float) -> float:
+    return 1.0 / (1.0 + math.exp(-s))
+
+
+def _softplus(s: float) -> float:
+    return s if s > acts.SOFTPLUS_THRESHOLD else math.log1p(math.exp(s))
+
+
 def _act(s: float, code: int) -> float:
+    """The activation of ``code`` (torch.nn's default constants) at one pre-activation."""
     if code == 1:
-        return s if s >= 0.0 else LEAKY_SLOPE * s
+        return s if s >= 0.0 else acts.LEAKY_SLOPE * s
     if code == 2:
         return s if s >= 0.0 else 0.0
     if code == 3:
-        return math.tanh(s)
+        return min(max(s, 0.0), 6.0)
     if code == 4:
-        return s if s > 0.0 else ELU_ALPHA * (math.exp(s) - 1.0)
+        return math.tanh(s)
+    if code == 5:
+        return _sigmoid(s)
+    if code == 6 or code == 7:  # CELU(alpha=1) == ELU(alpha=1)
+        return s if s > 0.0 else acts.ELU_ALPHA * math.expm1(s)
+    if code == 8:
+        return acts.SELU_SCALE * (s if s > 0.0 else acts.SELU_ALPHA * math.expm1(s))
+    if code == 9:  # exact (erf) GELU, torch's default
+        return 0.5 * s * (1.0 + math.erf(s / math.sqrt(2.0)))
+    if code == 10:
+        return s * _sigmoid(s)
+    if code == 11:
+        return s * math.tanh(_softplus(s))
+    if code == 12:
+        return _softplus(s)
+    if code == 13:
+        return s / (1.0 + abs(s))
+    if code == 14:
+        return min(max(s, -1.0), 1.0)
     return s
 
 
@@ -100,10 +137,6 @@ def _dense_rows(p: np.ndarray, row: np.ndarray, x: np.ndarray, y: np.ndarray) ->
             for j in range(n_in):
                 s += w[j] * xk[j]
             y[k, i] = _act(s, code)
-
-
-def _sigmoid(s: float) -> float:
-    return 1.0 / (1.0 + math.exp(-s))
 
 
 def _step(p: np.ndarray, layers: np.ndarray, meta: np.ndarray, x: np.ndarray,
@@ -177,10 +210,11 @@ def _step(p: np.ndarray, layers: np.ndarray, meta: np.ndarray, x: np.ndarray,
 # 4 cycles); no "nnan"/"ninf" flags, so exp overflow and non-finite outputs behave as in numpy.
 _FASTMATH = {"reassoc", "contract"}
 if numba is not None:
+    _sigmoid = numba.njit(cache=True)(_sigmoid)
+    _softplus = numba.njit(cache=True, fastmath=_FASTMATH)(_softplus)
     _act = numba.njit(cache=True, fastmath=_FASTMATH)(_act)  # LLVM inlines these small calls
     _dense = numba.njit(cache=True, fastmath=_FASTMATH)(_dense)
     _dense_rows = numba.njit(cache=True, fastmath=_FASTMATH)(_dense_rows)
-    _sigmoid = numba.njit(cache=True)(_sigmoid)
     _step_jit = numba.njit(cache=True, fastmath=_FASTMATH)(_step)
 else:  # pragma: no cover - exercised only without numba
     _step_jit = None
@@ -207,13 +241,28 @@ class NumbaStep:
         return _step_jit(self.params, self.layers, self.meta, x, h)
 
 
+def _np_softplus(s: np.ndarray) -> np.ndarray:
+    return np.where(s > acts.SOFTPLUS_THRESHOLD, s, np.log1p(np.exp(np.minimum(s, acts.SOFTPLUS_THRESHOLD))))
+
+
 _NP_ACT = {
     "none": lambda s: s,
-    "leaky_relu": lambda s: np.where(s >= 0, s, LEAKY_SLOPE * s),
+    "leaky_relu": lambda s: np.where(s >= 0, s, acts.LEAKY_SLOPE * s),
     "relu": lambda s: np.maximum(s, 0.0),
+    "relu6": lambda s: np.clip(s, 0.0, 6.0),
     "tanh": np.tanh,
-    "elu": lambda s: np.where(s > 0, s, ELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
+    "sigmoid": scipy.special.expit,
+    "elu": lambda s: np.where(s > 0, s, acts.ELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
+    "celu": lambda s: np.where(s > 0, s, acts.ELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
+    "selu": lambda s: acts.SELU_SCALE * np.where(s > 0, s, acts.SELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
+    "gelu": lambda s: 0.5 * s * (1.0 + scipy.special.erf(s / np.sqrt(2.0))),
+    "silu": lambda s: s * scipy.special.expit(s),
+    "mish": lambda s: s * np.tanh(_np_softplus(s)),
+    "softplus": _np_softplus,
+    "softsign": lambda s: s / (1.0 + np.abs(s)),
+    "hardtanh": lambda s: np.clip(s, -1.0, 1.0),
 }
+assert set(_NP_ACT) == set(ACTIVATION_CODES)
 
 
 class NumpyStep:

@@ -18,13 +18,14 @@ import pickle
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 import moveint
+from moveint import activations as acts
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
 from moveint.errors import CheckpointError
-from moveint.models.blocks import activation as make_activation
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.runtime.export import file_sha256
 from moveint.training import checkpoint as ck
@@ -35,8 +36,16 @@ ORIGINAL_DATASETS = {
     "BuetepageHH": "buetepage-hhi", "BuetepagePepper": "buetepage-pepper",
     "HandoverHH": "handover-hhi",
 }
+# the original code's single-type handover sets: same layout and rate as handover-hhi
+SUBSET_HINTS = {"UnimanualHandover": "handover-hhi", "BimanualHandover": "handover-hhi"}
 RENAMES = {"robot_std.weight": "robot_std.0.weight", "robot_std.bias": "robot_std.0.bias"}
-ALLOWED_GLOBALS = [argparse.Namespace]
+# argparse.Namespace, plus numpy scalars and dtypes (np.int64 / np.float64 values in args, e.g.
+# from a config loaded with numpy): rebuilding those runs no code from the file. The
+# numpy < 2 pickle name is allowed too.
+_np_scalar = np._core.multiarray.scalar if hasattr(np, "_core") else np.core.multiarray.scalar
+ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
+                              (_np_scalar, "numpy.core.multiarray.scalar"),
+                              *(type(np.dtype(c)) for c in "?bhilqBHILQefdg")]
 
 
 def load_original(path: str | os.PathLike) -> dict[str, Any]:
@@ -52,11 +61,12 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
             found = torch.serialization.get_unsafe_globals_in_checkpoint(str(path))
         except Exception:  # noqa: BLE001 - only used to improve the message
             found = []
-        extra = sorted(set(found) - {"argparse.Namespace"})
+        extra = sorted(set(found) - {"argparse.Namespace", "numpy.dtype",
+                                     "numpy._core.multiarray.scalar", "numpy.core.multiarray.scalar"})
         what = f" (it references {', '.join(extra[:6])})" if extra else ""
         raise CheckpointError(
             f"{path}: refused to load: the file needs objects other than tensors, plain "
-            f"containers and argparse.Namespace{what}, and unpickling them could execute code "
+            f"containers, numpy scalars and argparse.Namespace{what}, and unpickling them could execute code "
             "from the file. An original MoVEInt checkpoint holds only {model, optimizer, epoch, "
             "args}; if you trust this file, re-save just those entries.") from exc
     except (RuntimeError, EOFError, OSError, ValueError) as exc:
@@ -111,12 +121,27 @@ def _describe(info: DatasetInfo) -> str:
             f"({', '.join(info.robot_layout[:4])}{', ...' if len(info.robot_layout) > 4 else ''})")
 
 
+def _activation(state: dict[str, torch.Tensor], args: dict[str, Any], path: Path) -> str:
+    """args.activation as our name; a learned activation (PReLU: 1-D weights) is refused."""
+    learned = sorted(k for k, v in state.items() if k.endswith(".weight") and v.ndim < 2)
+    name = str(args.get("activation", "LeakyReLU"))
+    try:
+        if learned:
+            acts.canonical("PReLU")  # raises with the reason
+        return acts.canonical(name)
+    except ValueError as exc:
+        found = f" (the weights hold learned activation parameters: {learned[:3]})" if learned else ""
+        raise CheckpointError(f"{path}: args.activation = {name!r}{found}: {exc}") from exc
+
+
 def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
                            info: DatasetInfo, path: Path) -> MoVEIntConfig:
     """Architecture from ``args`` (or the shapes), checked against the weights and the dataset."""
+    act = _activation(state, args, path)
     in_dim = _shape(state, "human_encoder.human_encoder.0.weight", path)[1]
+    # Linear layers of the human MLP (Sequential indices 0, 2, 4, ...; activations in between)
     n_hidden = len([k for k in state if k.startswith("human_encoder.human_encoder.")
-                    and k.endswith(".weight")])
+                    and k.endswith(".weight") and state[k].ndim == 2])
     hidden = tuple(_shape(state, f"human_encoder.human_encoder.{2 * i}.weight", path)[0]
                    for i in range(n_hidden))
     out_dim = _shape(state, f"robot_decoder.{2 * n_hidden}.weight", path)[0]
@@ -139,14 +164,9 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
         if v is not None and v != found[k]:
             raise CheckpointError(f"{path}: args.{k} = {v} but the weights have {found[k]}; the "
                                   "file is inconsistent")
-    act = str(args.get("activation", "LeakyReLU"))
-    try:
-        make_activation(act)
-    except ValueError as exc:
-        raise CheckpointError(f"{path}: args.activation: {exc}") from exc
     kw: dict[str, Any] = dict(input_dim=in_dim, target_dim=out_dim, hidden=hidden,
                               latent_dim=latent, num_components=n_comp,
-                              activation=act.lower().replace("leakyrelu", "leaky_relu"),
+                              activation=act,
                               head_activation=True, decoder_output_activation=True,
                               dataset=info.name, window=info.window)
     if args.get("std_reg") is not None:
@@ -159,6 +179,8 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
 
 
 def _jsonable(v: Any) -> Any:
+    if isinstance(v, np.generic):  # numpy scalar -> its Python value
+        v = v.item()
     if isinstance(v, str | int | float | bool) or v is None:
         return v
     if isinstance(v, list | tuple):
@@ -179,8 +201,10 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     trained = ORIGINAL_DATASETS.get(str(args.get("dataset")))
     if dataset is None:
         if trained is None:
+            hint = SUBSET_HINTS.get(str(args.get("dataset")))
             raise CheckpointError(f"{path}: args.dataset = {args.get('dataset')!r} is not one we "
-                                  f"know; pass --dataset (one of {', '.join(registry.names())})")
+                                  f"know; pass --dataset (one of {', '.join(registry.names())})"
+                                  + (f"; its layout and rate are those of {hint}" if hint else ""))
         dataset = trained
     info = registry.info(dataset)
     state = _state_dict(obj, path)

@@ -15,22 +15,21 @@ from typing import Any
 
 import numpy as np
 
+from moveint import activations as acts
 from moveint.errors import CheckpointError
 
 CONFIG = "config.json"
 WEIGHTS = "model.safetensors"
-ACTIVATION_CODES = {"none": 0, "leaky_relu": 1, "relu": 2, "tanh": 3, "elu": 4}
-LEAKY_SLOPE = 0.01  # torch.nn.LeakyReLU default
-ELU_ALPHA = 1.0  # torch.nn.ELU default
+# activation -> the layer-table code of runtime.kernels (0 = none)
+ACTIVATION_CODES = {"none": 0, **{name: i + 1 for i, name in enumerate(acts.NAMES)}}
 
 
 def activation_name(name: str) -> str:
     """Normalise an activation name the way ``models.blocks.activation`` does."""
-    key = name.lower().replace("leakyrelu", "leaky_relu")
-    if key not in ACTIVATION_CODES or key == "none":
-        raise CheckpointError(f"activation '{name}' is not supported by the runtime; "
-                              f"use one of {sorted(set(ACTIVATION_CODES) - {'none'})}")
-    return key
+    try:
+        return acts.canonical(name)
+    except ValueError as exc:
+        raise CheckpointError(f"the run's activation is not supported by the runtime: {exc}") from exc
 
 
 @dataclass

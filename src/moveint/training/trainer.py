@@ -75,6 +75,10 @@ class TrainConfig(JsonConfig):
             raise bad("val_fraction", "in [0, 1): the share of each action's trajectories held out")
         if self.patience is not None and (not whole(self.patience) or self.patience < 1):
             raise bad("patience", "None or a whole number of epochs >= 1")
+        if self.val_fraction == 0 and (self.patience is not None or self.refit):
+            raise ConfigError("TrainConfig: val_fraction = 0 holds out no validation trajectories, "
+                              "so there is nothing to select on: drop patience / refit, or set "
+                              "val_fraction > 0")
         if self.lr_schedule not in ("constant", "cosine"):
             raise bad("lr_schedule", "'constant' or 'cosine'")
         if self.ema_decay is not None and not 0 < self.ema_decay < 1:
@@ -98,6 +102,9 @@ def initialise_from(net: MoVEInt, source: Path) -> list[str]:
 
     The source must have been trained on training trajectories only (no test data).
     """
+    if not (source / ck.BEST).is_file():
+        raise CheckpointError(f"{source}: no {ck.BEST} to initialise from; --init-from takes a "
+                              "run directory written by `moveint train`")
     weights = ck.load_weights(source / ck.BEST)
     own = net.state_dict()
     taken = [k for k, v in weights.items() if k in own and own[k].shape == v.shape]
@@ -206,6 +213,9 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise RuntimeError("--device cuda was given but no CUDA device is available")
 
+    if config.init_from is not None and not (run / ck.STATE).exists():
+        with torch.random.fork_rng():  # check the source before a run directory is written
+            initialise_from(MoVEInt(model), Path(config.init_from))
     if not (run / ck.CONFIG).exists():
         run.mkdir(parents=True, exist_ok=True)
         ck.save_json(run / ck.CONFIG, {
@@ -237,7 +247,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     torch.manual_seed(config.seed)
     net = MoVEInt(model).to(device)
     net.human_encoder.human_rnn.backend = config.gru_backend
-    if config.init_from is not None:
+    if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
         initialise_from(net, Path(config.init_from))
     # fused: one kernel for all parameters; ~15% faster steps for this many small tensors
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay,
