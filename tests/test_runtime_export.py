@@ -188,3 +188,25 @@ def test_cli_export_takes_limits(tmp_path, capsys):
     capsys.readouterr()
     assert run_cli(["export", str(run), "--limits", "[0, 1]"]) == 2
     assert "expected an object {joint: [lo, hi]}" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("act", ["gelu", "mish", "softplus"])
+def test_export_of_other_activations_matches_the_numpy_step(tmp_path, act):
+    """An imported checkpoint may use any supported activation; the graph computes the same."""
+    from moveint.runtime.export import export_onnx
+    from moveint.runtime.kernels import NumpyStep
+    from moveint.runtime.weights import load_policy_weights
+
+    run = random_run(tmp_path, seed=3, activation=act, head_activation=True,
+                     decoder_output_activation=True)
+    path = export_onnx(run, tmp_path / "a.onnx", limits=None)
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    ref = NumpyStep(load_policy_weights(run)[0])
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x, h = rng.normal(0, 1.0, 90), np.tanh(rng.normal(0, 1, 15))
+        _, robot, alpha, _, h_new = sess.run(None, {"window": x.astype(np.float32),
+                                                    "h": h.astype(np.float32)})
+        out = ref(x, h)
+        np.testing.assert_allclose(robot.reshape(-1), out[:20], atol=2e-5)
+        np.testing.assert_allclose(h_new, out[-15:], atol=2e-5)
