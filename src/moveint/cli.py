@@ -77,6 +77,21 @@ def _data_download(args: argparse.Namespace) -> None:
     print(f"{args.name}: {result.nbytes} bytes, sha256 {result.sha256} {note}")
 
 
+def _data_from_csv(args: argparse.Namespace) -> None:
+    from moveint.datasets.csv_demos import csv_to_demos
+
+    kw = {k: getattr(args, k) for k in ("human_units", "robot_units", "window")
+          if getattr(args, k) is not None}
+    path = csv_to_demos(args.directory, args.out, name=args.name, human_joints=args.human_joints,
+                        robot_joints=args.robot_joints, sample_rate=args.rate,
+                        robot_kind=args.robot_kind, test_fraction=args.test_fraction,
+                        actions=args.actions, **kw)
+    print(f"wrote {path}")
+    args.name = str(path)
+    _data_info(args)
+    print(f"next: moveint train --dataset {path} --out runs/{Path(path).stem}-s0")
+
+
 DATASET_HELP = ("a registered dataset (`moveint data list`) or the path of an own-demonstrations "
                 "file (.npz written by moveint.datasets.save_demos)")
 
@@ -222,6 +237,32 @@ def build_parser() -> argparse.ArgumentParser:
     dl.add_argument("--url", default=None, help="override the upstream URL (mirror)")
     dl.add_argument("--force", action="store_true", help="download even if present")
     dl.set_defaults(func=_data_download)
+    fc = dsub.add_parser("from-csv", help="own demonstrations: a folder of CSV files -> a "
+                         "demonstrations .npz for --dataset",
+                         description="DIR/train/<action>/*.csv and DIR/test/<action>/*.csv (or "
+                         "DIR/<action>/*.csv with --test-fraction), one file per demonstration, "
+                         "a header row, one row per frame. A human joint J is the columns J_x, "
+                         "J_y, J_z (also J.x, 'J x'); a robot joint is one column (angles) or "
+                         "three (--robot-kind cartesian). Other columns are ignored.")
+    fc.add_argument("directory")
+    fc.add_argument("--out", required=True, help="the .npz file to write")
+    fc.add_argument("--name", required=True, help="the dataset's name in tables and runs")
+    fc.add_argument("--human-joints", nargs="+", required=True, metavar="J",
+                    help="tracked human joints, in order (e.g. shoulder elbow wrist)")
+    fc.add_argument("--robot-joints", nargs="+", required=True, metavar="J",
+                    help="robot joint columns (angles) or points (cartesian), in order")
+    fc.add_argument("--rate", type=float, required=True, help="frames per second of the files")
+    fc.add_argument("--robot-kind", choices=["joints", "cartesian"], default="joints")
+    fc.add_argument("--test-fraction", type=float, default=None,
+                    help="without train/ and test/ folders: the last share of each action's "
+                         "files (name order) that becomes the test split")
+    fc.add_argument("--actions", nargs="+", default=None,
+                    help="action order (ids 0, 1, ...); default: the folder names sorted")
+    fc.add_argument("--human-units", default=None, help="default m")
+    fc.add_argument("--robot-units", default=None, help="default rad (joints) or m (cartesian)")
+    fc.add_argument("--window", type=int, default=None, help="frames per window (default 5)")
+    fc.add_argument("--data-dir", default=None, help=argparse.SUPPRESS)
+    fc.set_defaults(func=_data_from_csv)
 
     tr = sub.add_parser("train", parents=[data_dir], help="train MoVEInt on a dataset")
     tr.add_argument("--dataset", help=DATASET_HELP)

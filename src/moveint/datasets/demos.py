@@ -157,7 +157,7 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
                 raise DataError(f"{where}: expected a (human, robot, action) triple, got "
                                 f"{type(demo).__name__} of length {len(demo)}")
             human, robot, action = demo
-            h, r = _check_pair(human, robot, n_h, n_r, window, where)
+            h, r = check_pair(human, robot, n_h, n_r, window, where)
             actions.append(_action_id(action, meta["action_names"], where))
             arrays[f"{split}/{i}/human"], arrays[f"{split}/{i}/robot"] = h, r
         arrays[f"{split}/actions"] = np.asarray(actions, dtype=np.int64)
@@ -176,7 +176,7 @@ def _names(v: Sequence[str]) -> Sequence[str]:
     return v if isinstance(v, str) else list(v)
 
 
-def _check_pair(human: np.ndarray, robot: np.ndarray, n_h: int, n_r: int, window: int,
+def check_pair(human: np.ndarray, robot: np.ndarray, n_h: int, n_r: int, window: int,
                 where: str) -> tuple[np.ndarray, np.ndarray]:
     h = check_trajectory(human, f"{where} (human, x y z per joint)", n_h, window)
     r = check_trajectory(robot, f"{where} (robot)", n_r, window)
@@ -229,7 +229,7 @@ def trajectories(arrays: dict[str, np.ndarray], info: DatasetInfo, split: str, p
     out = []
     for i, a in enumerate(np.asarray(_entry(arrays, f"{split}/actions", path)).ravel()):
         where = f"{path}[{split}/{i}]"
-        h, r = _check_pair(_entry(arrays, f"{split}/{i}/human", path),
+        h, r = check_pair(_entry(arrays, f"{split}/{i}/human", path),
                            _entry(arrays, f"{split}/{i}/robot", path), n_h, n_r, info.window, where)
         robot = with_velocity(r) if info.robot_is_cartesian else r.copy()  # r may be the cached array
         out.append(Trajectory(human=with_velocity(h), robot=robot,

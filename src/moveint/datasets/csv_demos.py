@@ -1,0 +1,165 @@
+"""Own demonstrations recorded as CSV files -> one ``moveint-demos/1`` file (``save_demos``).
+
+Layout, one file per demonstration, the action given by the folder name::
+
+    DIR/train/<action>/<any name>.csv      DIR/test/<action>/<any name>.csv
+
+or, without ``train/`` and ``test/`` folders, ``DIR/<action>/*.csv`` with ``test_fraction``: the
+last files of each action in name order go to the test split (record them in order, as the
+NuiSI test split is the last 20 % of each action's recording).
+
+Each CSV has a header row and one row per frame, both agents sampled together. Columns are
+picked by name: a human joint ``J`` is the three columns ``J_x, J_y, J_z`` (also ``J.x``,
+``J x``, ``J/x``; any case); a robot joint is one column ``J`` (angles) or three like a human
+joint (``robot_kind="cartesian"``). Other columns (time stamps, flags) are ignored.
+The standard library's ``csv`` reads the files: they are small, and a hand-made error naming
+the file, row and column beats a numpy parser's message.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from moveint.datasets.demos import ROBOT_KINDS, Demo, check_pair, save_demos
+from moveint.datasets.windowing import WINDOW
+from moveint.errors import DataError
+
+_SEPARATORS = ("_", ".", " ", "/", "")
+
+
+def _norm(name: str) -> str:
+    return name.strip().lower()
+
+
+def _point_columns(joint: str, header: dict[str, int]) -> list[int] | None:
+    """Column indices of ``joint``'s x, y, z under any of the accepted spellings."""
+    for sep in _SEPARATORS:
+        cols = [header.get(_norm(f"{joint}{sep}{c}")) for c in "xyz"]
+        if all(c is not None for c in cols):
+            return cols  # type: ignore[return-value]
+    return None
+
+
+def _columns(path: Path, header: dict[str, int], joints: Sequence[str], points: bool,
+             agent: str) -> list[int]:
+    out: list[int] = []
+    for j in joints:
+        cols = _point_columns(j, header) if points else (
+            [header[_norm(j)]] if _norm(j) in header else None)
+        if cols is None:
+            want = f"{j}_x, {j}_y, {j}_z" if points else j
+            raise DataError(f"{path}: no column(s) {want} for {agent} joint '{j}'; the header has "
+                            f"{', '.join(header) if len(header) <= 30 else str(len(header)) + ' columns'}")
+        out += cols
+    return out
+
+
+def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints: Sequence[str],
+             robot_kind: str = "joints") -> tuple[np.ndarray, np.ndarray]:
+    """One demonstration file -> human (T, 3 Jh) and robot (T, Jr or 3 Jr) float64 arrays."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: cannot read it as a text CSV file ({exc})") from exc
+    lines = text.splitlines()
+    if len(lines) < 2:
+        raise DataError(f"{path}: needs a header row and at least one frame, has {len(lines)} line(s)")
+    try:
+        dialect = csv.Sniffer().sniff(lines[0], delimiters=",;\t")
+    except csv.Error:
+        dialect = csv.excel  # one column, or commas: the default
+    rows = list(csv.reader(lines, dialect))
+    header = {_norm(h): i for i, h in enumerate(rows[0])}
+    h_cols = _columns(path, header, human_joints, True, "human")
+    r_cols = _columns(path, header, robot_joints, robot_kind == "cartesian", "robot")
+    names = rows[0]
+    data = np.empty((len(rows) - 1, len(h_cols) + len(r_cols)))
+    for t, row in enumerate(rows[1:]):
+        for k, c in enumerate(h_cols + r_cols):
+            try:
+                data[t, k] = float(row[c])
+            except (IndexError, ValueError):
+                value = row[c] if c < len(row) else "(missing)"
+                raise DataError(f"{path}: row {t + 2}, column '{names[c]}': {value!r} is not a "
+                                "number; every frame needs a value in every used column") from None
+    bad = ~np.isfinite(data)
+    if bad.any():
+        t, k = np.argwhere(bad)[0]
+        raise DataError(f"{path}: row {t + 2}, column '{names[(h_cols + r_cols)[k]]}' is "
+                        f"{data[t, k]} ({int(bad.any(axis=1).sum())} frame(s) affected); fill or "
+                        "cut the gaps (e.g. interpolate tracking drop-outs) before importing")
+    return data[:, :len(h_cols)], data[:, len(h_cols):]
+
+
+def _demo_files(folder: Path) -> dict[str, list[Path]]:
+    """action folder name -> its CSV files in name order."""
+    out = {d.name: sorted(p for p in d.iterdir() if p.suffix.lower() == ".csv")
+           for d in sorted(folder.iterdir()) if d.is_dir()}
+    return {a: files for a, files in out.items() if files}
+
+
+def csv_to_demos(directory: str | os.PathLike, out: str | os.PathLike, *, name: str,
+                 human_joints: Sequence[str], robot_joints: Sequence[str], sample_rate: float,
+                 robot_kind: str = "joints", test_fraction: float | None = None,
+                 actions: Sequence[str] | None = None, **save_kw: object) -> Path:
+    """Read ``directory`` (layout in the module docstring) and write ``out`` with ``save_demos``.
+
+    ``actions`` fixes the action order (ids 0, 1, ...); default: the folder names sorted.
+    ``save_kw`` go to ``save_demos`` (units, description, window). Returns ``out``.
+    """
+    root = Path(directory)
+    if not root.is_dir():
+        raise DataError(f"{root}: not a directory of demonstrations")
+    if robot_kind not in ROBOT_KINDS:
+        raise DataError(f"robot_kind '{robot_kind}': use one of {ROBOT_KINDS}")
+    split_dirs = (root / "train").is_dir(), (root / "test").is_dir()
+    if any(split_dirs):
+        if not all(split_dirs):
+            raise DataError(f"{root}: has a {'train' if split_dirs[0] else 'test'}/ folder but no "
+                            f"{'test' if split_dirs[0] else 'train'}/ folder; give both, or put the "
+                            "action folders directly in it and pass a test fraction")
+        if test_fraction is not None:
+            raise DataError(f"{root}: has train/ and test/ folders; a test fraction would ignore "
+                            "them. Drop the test fraction.")
+        files = {"train": _demo_files(root / "train"), "test": _demo_files(root / "test")}
+    else:
+        if test_fraction is None or not 0 < test_fraction < 1:
+            raise DataError(f"{root}: no train/ and test/ folders, so give a test fraction in (0, 1) "
+                            "(e.g. 0.2: the last 20 % of each action's files in name order)")
+        files = {"train": {}, "test": {}}
+        for action, paths in _demo_files(root).items():
+            n_test = max(1, int(round(test_fraction * len(paths))))
+            if len(paths) - n_test < 1:
+                raise DataError(f"{root / action}: {len(paths)} file(s) cannot be split into train "
+                                f"and test; record more demonstrations of '{action}'")
+            files["train"][action], files["test"][action] = paths[:-n_test], paths[-n_test:]
+    found = sorted(set(files["train"]) | set(files["test"]))
+    if not found:
+        raise DataError(f"{root}: no <action>/*.csv files found (layout: "
+                        f"{root}/train/<action>/*.csv and {root}/test/<action>/*.csv)")
+    names = list(actions) if actions is not None else found
+    unknown = sorted(set(found) - set(names))
+    if unknown:
+        raise DataError(f"{root}: action folder(s) {unknown} are not in the given actions {names}")
+    missing = [a for a in names if a not in files["train"]]
+    if missing:
+        raise DataError(f"{root}: no training demonstrations for action(s) {missing}")
+    n_r = len(robot_joints) * (3 if robot_kind == "cartesian" else 1)
+    window = int(save_kw.get("window", WINDOW))  # type: ignore[call-overload]
+    demos: dict[str, list[Demo]] = {}
+    for split in ("train", "test"):
+        demos[split] = []
+        for action in names:
+            for p in files[split].get(action, []):
+                human, robot = read_csv(p, human_joints, robot_joints, robot_kind)
+                check_pair(human, robot, 3 * len(human_joints), n_r, window, str(p))  # names the file
+                demos[split].append((human, robot, action))
+    return save_demos(out, name, demos["train"], demos["test"], action_names=names,
+                      human_joints=human_joints, robot_joints=robot_joints,
+                      sample_rate=sample_rate, robot_kind=robot_kind, **save_kw)  # type: ignore[arg-type]

@@ -1,0 +1,117 @@
+"""`moveint data from-csv`: a folder of CSV recordings -> a demonstrations file that trains."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import moveint.datasets as mds
+from moveint.cli import main
+from moveint.datasets.csv_demos import csv_to_demos, read_csv
+from moveint.errors import DataError
+
+JOINTS = ["shoulder", "elbow", "wrist"]
+ROBOT = ["j1", "j2", "j3", "j4"]
+
+
+def _recording(T: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    human = np.cumsum(rng.normal(0, 0.01, (T, 9)), axis=0)
+    robot = np.cumsum(rng.normal(0, 0.02, (T, 4)), axis=0)
+    return human, robot
+
+
+def _write(path: Path, human: np.ndarray, robot: np.ndarray, sep: str = ",", spell: str = "_",
+           bom: bool = False) -> None:
+    cols = ["time"] + [f"{j}{spell}{c}" for j in JOINTS for c in "xyz"] + ROBOT
+    lines = [sep.join(cols)]
+    for t in range(len(human)):
+        values = [f"{t / 30:.4f}", *(repr(float(v)) for v in (*human[t], *robot[t]))]
+        lines.append(sep.join(values))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(("\ufeff" if bom else "") + "\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _folder(root: Path, split_folders: bool = True) -> dict[tuple[str, str], list]:
+    """wave: 3 train + 1 test files, point: 2 + 1; returns (split, action) -> recordings."""
+    made: dict[tuple[str, str], list] = {}
+    seed = 0
+    for action, (n_train, n_test) in {"wave": (3, 1), "point": (2, 1)}.items():
+        for split, n in (("train", n_train), ("test", n_test)):
+            for k in range(n):
+                seed += 1
+                rec = _recording(40 + seed, seed)
+                if split_folders:
+                    path = root / split / action / f"take{k}.csv"
+                else:  # one folder per action, test = the last files in name order
+                    path = root / action / f"{'a' if split == 'train' else 'z'}{k}.csv"
+                _write(path, *rec)
+                made.setdefault((split, action), []).append(rec)
+    return made
+
+
+def test_cli_from_csv_then_train(tmp_path, capsys):
+    made = _folder(tmp_path / "rec")
+    out = tmp_path / "demos.npz"
+    assert main(["data", "from-csv", str(tmp_path / "rec"), "--out", str(out), "--name", "lab",
+                 "--human-joints", *JOINTS, "--robot-joints", *ROBOT, "--rate", "30"]) == 0
+    printed = capsys.readouterr().out
+    assert f"wrote {out}" in printed and "[train] 5 trajectories" in printed
+    train, test = mds.load(str(out), "train"), mds.load(str(out), "test")
+    assert train.info.action_names == ("point", "wave")  # folder names, sorted
+    assert train.info.sample_rate == 30 and train.info.input_dim == 90 and train.info.target_dim == 20
+    assert [t.action for t in train] == [0, 0, 1, 1, 1] and [t.action for t in test] == [0, 1]
+    # the features are built from exactly the CSV values (files of an action in name order)
+    human, robot = made[("train", "wave")][2]
+    traj = train[4]
+    np.testing.assert_array_equal(traj.human[:, :9], human)
+    np.testing.assert_allclose(traj.human[1:, 9:], np.diff(human, axis=0), atol=1e-15)
+    np.testing.assert_array_equal(traj.robot, robot)
+    assert main(["train", "--dataset", str(out), "--out", str(tmp_path / "run"), "--epochs", "1"]) == 0
+    assert "lab" in capsys.readouterr().out
+
+
+def test_test_fraction_takes_the_last_files_and_other_spellings(tmp_path):
+    made = _folder(tmp_path / "rec", split_folders=False)
+    # another delimiter, a spreadsheet's byte-order mark and 'shoulder.x' spelling
+    h, r = made[("test", "wave")][0]
+    _write(tmp_path / "rec" / "wave" / "z0.csv", h, r, sep=";", spell=".", bom=True)
+    out = csv_to_demos(tmp_path / "rec", tmp_path / "d.npz", name="lab", human_joints=JOINTS,
+                       robot_joints=ROBOT, sample_rate=30, test_fraction=0.25,
+                       actions=["wave", "point"])
+    test = mds.load(str(out), "test")
+    assert test.info.action_names == ("wave", "point")
+    assert [t.action for t in test] == [0, 1] and len(mds.load(str(out), "train")) == 5
+    np.testing.assert_array_equal(test[0].human[:, :9], h)
+
+
+def test_bad_files_are_named_with_row_and_column(tmp_path):
+    root = tmp_path / "rec"
+    _folder(root)
+    bad = root / "train" / "wave" / "take1.csv"
+    kw = dict(name="lab", human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    text = bad.read_text().splitlines()
+    cells = text[5].split(",")
+    cells[3] = "nan"
+    bad.write_text("\n".join(text[:5] + [",".join(cells)] + text[6:]))
+    with pytest.raises(DataError, match=r"take1\.csv: row 6, column 'shoulder_z' is nan"):
+        csv_to_demos(root, tmp_path / "d.npz", **kw)
+    cells[3] = "oops"
+    bad.write_text("\n".join(text[:5] + [",".join(cells)] + text[6:]))
+    with pytest.raises(DataError, match=r"take1\.csv: row 6, column 'shoulder_z': 'oops' is not a number"):
+        csv_to_demos(root, tmp_path / "d.npz", **kw)
+    with pytest.raises(DataError, match=r"no column\(s\) hip_x, hip_y, hip_z for human joint 'hip'.*"
+                       r"shoulder_x"):
+        read_csv(root / "test" / "wave" / "take0.csv", ["hip"], ROBOT)
+    _write(bad, *_recording(7, 1))  # 7 frames: fewer than two windows
+    with pytest.raises(DataError, match=r"take1\.csv"):
+        csv_to_demos(root, tmp_path / "d.npz", **kw)
+    assert not (tmp_path / "d.npz").exists()
+    only_train = tmp_path / "half"
+    (only_train / "train" / "wave").mkdir(parents=True)
+    with pytest.raises(DataError, match="no test/ folder"):
+        csv_to_demos(only_train, tmp_path / "d.npz", **kw)
+    with pytest.raises(DataError, match="give a test fraction"):
+        csv_to_demos(root / "train", tmp_path / "d.npz", **kw)
