@@ -74,7 +74,7 @@ class HumanMDN(nn.Module):
         n, z, act = cfg.num_components, cfg.latent_dim, cfg.activation
         feat = cfg.hidden[-1]
         head_act = act if cfg.head_activation else None
-        self.n, self.z = n, z
+        self.n, self.z, self.std_floor = n, z, cfg.std_floor
         self.human_encoder = mlp([cfg.input_dim, *cfg.hidden], act, last_activation=True)
         self.human_mean = head(feat, n * z, head_act)
         self.human_logstd = head(feat, n * z, head_act)
@@ -85,10 +85,10 @@ class HumanMDN(nn.Module):
         """``x`` (K, input_dim) consecutive windows of one trajectory."""
         feat = self.human_encoder(x)  # (K, F)
         mu = self.human_mean(feat).view(-1, self.n, self.z)  # component-major (N, Z)
-        logstd = self.human_logstd(feat).view(-1, self.n, self.z)
+        std = std_from_logstd(self.human_logstd(feat).view(-1, self.n, self.z), self.std_floor)
         out, h = self.human_rnn(feat, h0)  # (K, N Z)
         alpha = torch.softmax(self.segment_logits(out), dim=-1)
-        return MDNOutput(mu, logstd, alpha, h)
+        return MDNOutput(mu, std, alpha, h)
 
 
 class MoVEInt(nn.Module):
@@ -111,9 +111,7 @@ class MoVEInt(nn.Module):
                ) -> tuple[MDNOutput, torch.Tensor, torch.Tensor]:
         """The MDN components and their Eq. (6) combination: (mdn, mu_hat (K, Z), std_hat)."""
         mdn = self.human_encoder(x_h, h0)
-        std = std_from_logstd(mdn.std, self.cfg.std_floor)
-        mdn = mdn._replace(std=std)
-        mu_hat, std_hat = losses.mixture_prior(mdn.alpha, mdn.mu, std)
+        mu_hat, std_hat = losses.mixture_prior(mdn.alpha, mdn.mu, mdn.std)
         return mdn, mu_hat, std_hat
 
     @torch.no_grad()
