@@ -86,6 +86,21 @@ def test_prior_state_is_argmax_of_propagated_left_right_kbins_transitions():
 # ---- the HMM with pbdlib semantics (§A2 "HMM refit") -----------------------------------------
 
 
+def test_cholesky_jitter_is_per_matrix_as_in_baselines():
+    """Only a failing block is jittered, by its own |lambda_min| m^2 + eps (BASELINES §A2)."""
+    good = np.array([[2.0, 0.3], [0.3, 1.0]])
+    bad = np.array([[1.0, 0.0], [0.0, -0.5]])  # lambda_min = -0.5
+    got = gmr.cholesky_jitter(np.stack([good, bad, good]))
+    np.testing.assert_array_equal(got[0], np.linalg.cholesky(good))  # untouched
+    np.testing.assert_array_equal(got[2], np.linalg.cholesky(good))
+    eps = float(np.finfo(np.float32).eps)
+    # m = 1 gives -0.5 + 0.5 + eps > 0: the first jitter that factorises
+    np.testing.assert_allclose(got[1], np.linalg.cholesky(bad + (0.5 + eps) * np.eye(2)))
+    # the same result for any batch shape
+    batch = np.stack([good, bad, good]).reshape(3, 1, 2, 2)
+    np.testing.assert_array_equal(gmr.cholesky_jitter(batch)[:, 0], got)
+
+
 def test_kbins_init_by_hand():
     s1 = np.arange(6.0)[:, None]  # bins round(linspace(0, 6, 4)) = 0, 2, 4, 6
     s2 = 10 + np.arange(7.0)[:, None]  # round(linspace(0, 7, 4)) = 0, 2, 5, 7

@@ -31,23 +31,37 @@ _LOG_2PI = np.log(2 * np.pi)
 
 def cholesky_jitter(sigma: np.ndarray, eps: float = float(np.finfo(np.float32).eps),
                     tries: int = 30) -> np.ndarray:
-    """Lower Cholesky factor of ``sigma`` (..., D, D); on failure add (|lambda_min| m^2 + eps) I.
+    """Lower Cholesky factors of ``sigma`` (..., D, D), each matrix on its own.
 
-    The jitter schedule of MILD's prior factorisation (BASELINES.md §A2 "Prior state"),
-    m = 1..``tries``; applied to the whole batch if any matrix fails.
+    The jitter schedule of MILD's prior factorisation (BASELINES.md §A2 "Prior state"): a
+    matrix that fails gets ``(|lambda_min| m^2 + eps) I`` with its own smallest eigenvalue,
+    m = 1..``tries``; matrices that factorise are left exactly as they are.
     """
     try:
-        return np.linalg.cholesky(sigma)
+        return np.linalg.cholesky(sigma)  # the usual case: every matrix is positive definite
     except np.linalg.LinAlgError:
         pass
-    lam = np.abs(np.linalg.eigvalsh(sigma).min())
-    eye = np.eye(sigma.shape[-1])
-    for m in range(1, tries + 1):
+    d = sigma.shape[-1]
+    flat = np.asarray(sigma).reshape(-1, d, d)
+    out = np.empty_like(flat, dtype=np.result_type(flat.dtype, np.float64))
+    eye = np.eye(d)
+    for i, s in enumerate(flat):
         try:
-            return np.linalg.cholesky(sigma + (lam * m * m + eps) * eye)
-        except np.linalg.LinAlgError:
+            out[i] = np.linalg.cholesky(s)
             continue
-    raise np.linalg.LinAlgError("covariance is not positive definite even with jitter")
+        except np.linalg.LinAlgError:
+            pass
+        lam = np.abs(np.linalg.eigvalsh(s).min())
+        for m in range(1, tries + 1):
+            try:
+                out[i] = np.linalg.cholesky(s + (lam * m * m + eps) * eye)
+                break
+            except np.linalg.LinAlgError:
+                continue
+        else:
+            raise np.linalg.LinAlgError(f"covariance {i} of {len(flat)} is not positive definite "
+                                        f"even with jitter (smallest eigenvalue {-lam:.3g})")
+    return out.reshape(sigma.shape)
 
 
 _SMALL_D = 32  # up to this dimension compiled loops beat (possibly multithreaded) BLAS calls
