@@ -115,3 +115,38 @@ def test_bad_files_are_named_with_row_and_column(tmp_path):
         csv_to_demos(only_train, tmp_path / "d.npz", **kw)
     with pytest.raises(DataError, match="give a test fraction"):
         csv_to_demos(root / "train", tmp_path / "d.npz", **kw)
+
+
+def test_spreadsheet_quirks_and_folder_conventions(tmp_path, capsys):
+    """Decimal commas, blank lines, sub-folders, hidden files, natural order, duplicate names."""
+    root = tmp_path / "rec"
+    recs = {k: _recording(30 + k, k) for k in range(5)}
+    for k in (1, 2, 10):  # rec2 must sort before rec10
+        _write(root / "wave" / f"rec{k}.csv", *recs[k % 5])
+    _write(root / "wave" / "day2" / "rec11.csv", *recs[3])  # a sub-folder of the action
+    (root / "wave" / "._rec1.csv").write_bytes(b"\x00\x05macOS resource fork")
+    h, r = recs[4]
+    _write(root / "point" / "a.csv", h, r)
+    # a European export: ';' between fields, decimal commas, CRLF, blank lines
+    text = (root / "point" / "a.csv").read_text().replace(",", ";").replace(".", ",")
+    (root / "point" / "b.csv").write_text("\r\n".join(text.splitlines()[:20] + ["", ""]
+                                                      + text.splitlines()[20:]) + "\r\n\r\n")
+    assert main(["data", "from-csv", str(root), "--out", str(tmp_path / "d.npz"), "--name", "lab",
+                 "--human-joints", *JOINTS, "--robot-joints", *ROBOT, "--rate", "30",
+                 "--test-fraction", "0.4"]) == 0
+    out = capsys.readouterr().out
+    # natural order of the paths under the action folder: day2/rec11, rec1, rec2, rec10
+    assert "test split, wave: wave/rec2.csv, wave/rec10.csv" in out
+    assert "test split, point: point/b.csv" in out
+    test = mds.load(str(tmp_path / "d.npz"), "test")
+    point = [t for t in test if t.action == 0]
+    np.testing.assert_allclose(point[0].human[:, :9], h, rtol=1e-12)  # b.csv, read back exactly
+    assert len(mds.load(str(tmp_path / "d.npz"), "train")) == 3  # day2/rec11, rec1 and a.csv
+    # a duplicated (case-insensitive) column name in a used column is an error, not a guess
+    cols = ["shoulder_x", "shoulder_y", "shoulder_z", "elbow_x", "elbow_y", "elbow_z", "wrist_x",
+            "wrist_y", "wrist_z", *ROBOT, "Wrist_X"]
+    bad = tmp_path / "dup.csv"
+    bad.write_text(",".join(cols) + "\n" + ",".join(["0.1"] * len(cols)) + "\n")
+    with pytest.raises(DataError, match=r"dup\.csv: the header names column 'wrist_x' 2 times "
+                       r"\(columns 7, 14"):
+        read_csv(bad, JOINTS, ROBOT)

@@ -275,3 +275,14 @@ def test_compare_trains_every_neural_baseline_on_own_demonstrations(tmp_path):
         assert all(np.isfinite(r.mean) for r in rows)
     assert "no published MILD setup" in c.notes["mild"]
     assert (tmp_path / "cmp" / "my-demos" / "mild-hhi-seed0" / ck.BEST).is_file()
+
+
+@pytest.mark.parametrize("rate", [0, -30, float("inf"), float("nan")])
+def test_sample_rate_must_be_a_finite_positive_number(tmp_path, rate):
+    """inf used to pass, and the runtime failed later deep in its rate conventions."""
+    with pytest.raises(DataError, match="sample_rate must be a finite number of Hz > 0"):
+        save_demos(
+            tmp_path / "d.npz", "x", [_demo(0, np.random.default_rng(0))],
+            [_demo(0, np.random.default_rng(1))], action_names=["wave"], human_joints=JOINTS,
+            robot_joints=ROBOT, sample_rate=rate)
+    assert not (tmp_path / "d.npz").exists()

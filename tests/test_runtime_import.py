@@ -142,10 +142,11 @@ def test_numpy_scalars_in_args_are_read(tmp_path):
     """np.int64 / np.float64 values in args (a config read with numpy) load safely."""
     ref = write_original(tmp_path / "n.pth", latent_dim=np.int64(5), num_components=np.int64(3),
                          std_reg=np.float64(1e-6), hidden_sizes=[np.int64(40), np.int32(20)],
-                         epochs=np.int64(7))
+                         epochs=np.int64(7), activation=np.str_("Tanh"))
     run = import_checkpoint(tmp_path / "n.pth", None, tmp_path / "run")
     model, cfg = load_model(run)
     assert cfg["imported"]["args"]["epochs"] == 7 and cfg["imported"]["args"]["hidden_sizes"] == [40, 20]
+    assert cfg["model"]["activation"] == "tanh" and cfg["imported"]["args"]["activation"] == "Tanh"
     x = torch.randn(10, 90) * 0.3
     torch.testing.assert_close(model.predict(x)["robot"], ref.predict(x), atol=1e-5, rtol=1e-5)
 
@@ -272,3 +273,15 @@ def test_import_for_own_demonstrations_runs_without_the_file(tmp_path):
     pol = ReactivePolicy.from_run(run, "numpy", limits=None)
     res = list(pol.run(np.random.default_rng(0).normal(0, 0.1, (12, 9))))
     assert sum(r.updated for r in res) == 8
+
+
+def test_missing_activation_is_assumed_leaky_relu_with_a_warning(tmp_path):
+    ref = write_original(tmp_path / "m.pth")
+    obj = torch.load(tmp_path / "m.pth", weights_only=False)
+    del obj["args"].activation
+    torch.save(obj, tmp_path / "m.pth")
+    with pytest.warns(UserWarning, match=r"m\.pth: args has no 'activation'; assuming LeakyReLU"):
+        run = import_checkpoint(tmp_path / "m.pth", None, tmp_path / "run")
+    x = torch.randn(10, 90) * 0.3
+    torch.testing.assert_close(load_model(run)[0].predict(x)["robot"], ref.predict(x), atol=1e-5,
+                               rtol=1e-5)

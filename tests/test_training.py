@@ -12,7 +12,7 @@ import torch
 
 import moveint.datasets as mds
 from moveint.cli import main
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.evaluate import evaluate, load_model, score
 from moveint.training import TrainConfig, train, trainer
 from moveint.training import checkpoint as ck
@@ -226,7 +226,13 @@ def test_cli_init_from_checks_the_source_first_and_resume_does_not_need_it(tmp_p
     assert main(["train", "--dataset", "synthetic", "--out", str(run), "--epochs", "3",
                  "--init-from", str(src), "--no-eval"]) == 130
     revive()
-    assert ck.load_json(run / ck.CONFIG)["train"]["init_from"] == str(src)
+    cfg = ck.load_json(run / ck.CONFIG)
+    assert cfg["train"]["init_from"] == str(src)
+    assert cfg["initialised_from"] == {"run": str(src), "copied": len(_weights(src, ck.BEST)),
+                                       "not_copied": []}
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--out", str(tmp_path / "elsewhere")]) == 2
+    assert "drop --out" in capsys.readouterr().err and not (tmp_path / "elsewhere").exists()
     import shutil
 
     shutil.rmtree(src)  # resuming continues from the run's own weights, not from src
@@ -235,3 +241,22 @@ def test_cli_init_from_checks_the_source_first_and_resume_does_not_need_it(tmp_p
     ref = train("synthetic", tmp_path / "again", config=TrainConfig(epochs=3), progress=False,
                 tensorboard=False)
     assert not torch.equal(_weights(ref)["robot_decoder.4.weight"], _weights(run)["robot_decoder.4.weight"])
+    # a run of another method is not a source, whatever its tensor names
+    ck.save_json(ref / ck.CONFIG, {**ck.load_json(ref / ck.CONFIG), "method": "mild"})
+    with pytest.raises(CheckpointError, match="a mild run; --init-from takes a MoVEInt run"):
+        train("synthetic", tmp_path / "x", config=TrainConfig(epochs=1, init_from=str(ref)),
+              progress=False, tensorboard=False)
+
+
+def test_patience_without_a_validation_trajectory_is_refused(tmp_path):
+    """Own data with 2 trajectories per action: 0.15 rounds to no validation trajectory."""
+    from test_demos import _save
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))
+    for cfg in (TrainConfig(epochs=2, patience=1), TrainConfig(epochs=2, refit=True)):
+        with pytest.raises(ConfigError, match=r"holds out no trajectory .*counts per action: "
+                           r"\[2, 2\]\), so patience / refit have nothing to select on"):
+            train(path, tmp_path / "r", config=cfg, progress=False, tensorboard=False)
+        assert not (tmp_path / "r").exists()
+    train(path, tmp_path / "r", config=TrainConfig(epochs=1), progress=False, tensorboard=False)
+    assert ck.load_json(tmp_path / "r" / ck.CONFIG)["splits"]["val"] == []

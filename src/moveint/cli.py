@@ -78,7 +78,7 @@ def _data_download(args: argparse.Namespace) -> None:
 
 
 def _data_from_csv(args: argparse.Namespace) -> None:
-    from moveint.datasets.csv_demos import csv_to_demos
+    from moveint.datasets.csv_demos import collect, csv_to_demos
 
     kw = {k: getattr(args, k) for k in ("human_units", "robot_units", "window")
           if getattr(args, k) is not None}
@@ -87,6 +87,9 @@ def _data_from_csv(args: argparse.Namespace) -> None:
                         robot_kind=args.robot_kind, test_fraction=args.test_fraction,
                         actions=args.actions, **kw)
     print(f"wrote {path}")
+    if args.test_fraction is not None:  # say which recordings were held out
+        for action, files in collect(args.directory, args.test_fraction)["test"].items():
+            print(f"test split, {action}: {', '.join(str(f.relative_to(args.directory)) for f in files)}")
     args.name = str(path)
     _data_info(args)
     print(f"next: moveint train --dataset {path} --out runs/{Path(path).stem}-s0")
@@ -127,6 +130,9 @@ def _train(args: argparse.Namespace) -> None:
     from moveint.training import train
 
     if args.resume:
+        if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
+            raise ConfigError(f"--resume {args.resume} continues that run in its own directory; "
+                              f"drop --out {args.out} (or train a new run with --out alone)")
         if (Path(args.resume) / "config.json").is_file():
             _check_resume_flags(args)
         run = train(args.dataset or _saved_dataset(args.resume), args.resume, resume=True,
@@ -136,6 +142,13 @@ def _train(args: argparse.Namespace) -> None:
             raise SystemExit("moveint train: --dataset and --out are required (or --resume RUN)")
         run = train(args.dataset, args.out, config=_train_config(args), data_dir=args.data_dir)
     print(f"run directory: {run}")
+    from moveint.training import checkpoint as ck
+
+    init = ck.load_json(Path(run) / ck.CONFIG).get("initialised_from")
+    if init:
+        print(f"initialised from {init['run']}: {init['copied']} tensors copied"
+              + (f", not copied (shapes differ): {', '.join(init['not_copied'])}"
+                 if init["not_copied"] else ""))
     if not args.no_eval:
         print(format_table(evaluate(run, "test", args.data_dir)))
 

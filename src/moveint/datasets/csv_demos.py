@@ -6,12 +6,16 @@ Layout, one file per demonstration, the action given by the folder name::
 
 or, without ``train/`` and ``test/`` folders, ``DIR/<action>/*.csv`` with ``test_fraction``: the
 last files of each action in name order go to the test split (record them in order, as the
-NuiSI test split is the last 20 % of each action's recording).
+NuiSI test split is the last 20 % of each action's recording). Files in sub-folders of an
+action folder belong to that action; hidden files (``.*``, e.g. macOS ``._`` files) are
+skipped; "name order" compares numbers as numbers (``rec2`` before ``rec10``).
 
 Each CSV has a header row and one row per frame, both agents sampled together. Columns are
 picked by name: a human joint ``J`` is the three columns ``J_x, J_y, J_z`` (also ``J.x``,
 ``J x``, ``J/x``; any case); a robot joint is one column ``J`` (angles) or three like a human
-joint (``robot_kind="cartesian"``). Other columns (time stamps, flags) are ignored.
+joint (``robot_kind="cartesian"``). Other columns (time stamps, flags) are ignored. Blank
+lines are skipped; with ``;`` or tab as the delimiter a decimal comma (``0,25``) is read as a
+decimal point.
 The standard library's ``csv`` reads the files: they are small, and a hand-made error naming
 the file, row and column beats a numpy parser's message.
 """
@@ -20,6 +24,7 @@ from __future__ import annotations
 
 import csv
 import os
+import re
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -67,41 +72,96 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
         text = path.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark
     except (OSError, UnicodeDecodeError) as exc:
         raise DataError(f"{path}: cannot read it as a text CSV file ({exc})") from exc
-    lines = text.splitlines()
+    lines = [ln for ln in text.splitlines() if ln.strip()]  # blank lines carry no frame
     if len(lines) < 2:
         raise DataError(f"{path}: needs a header row and at least one frame, has {len(lines)} line(s)")
     try:
         dialect = csv.Sniffer().sniff(lines[0], delimiters=",;\t")
     except csv.Error:
         dialect = csv.excel  # one column, or commas: the default
-    rows = list(csv.reader(lines, dialect))
-    header = {_norm(h): i for i, h in enumerate(rows[0])}
+    # with ';' or tab between fields, a ',' in a value is a decimal comma (European spreadsheets)
+    decimal_comma = dialect.delimiter != ","
+    rows = [r for r in csv.reader(lines, dialect) if any(c.strip() for c in r)]
+    names = rows[0]
+    header: dict[str, int] = {}
+    dupes: dict[str, list[int]] = {}
+    for i, h in enumerate(names):
+        if _norm(h) in header:
+            dupes.setdefault(_norm(h), [header[_norm(h)]]).append(i)
+        header.setdefault(_norm(h), i)
     h_cols = _columns(path, header, human_joints, True, "human")
     r_cols = _columns(path, header, robot_joints, robot_kind == "cartesian", "robot")
-    names = rows[0]
-    data = np.empty((len(rows) - 1, len(h_cols) + len(r_cols)))
+    used = h_cols + r_cols
+    for key, where in dupes.items():
+        if header[key] in used:
+            raise DataError(f"{path}: the header names column '{names[where[0]]}' {len(where)} times "
+                            f"(columns {', '.join(str(i + 1) for i in where)}; names are compared "
+                            "without case); rename them so each used column is unique")
+    data = np.empty((len(rows) - 1, len(used)))
     for t, row in enumerate(rows[1:]):
-        for k, c in enumerate(h_cols + r_cols):
+        for k, c in enumerate(used):
+            value = row[c].strip() if c < len(row) else "(missing)"
             try:
-                data[t, k] = float(row[c])
-            except (IndexError, ValueError):
-                value = row[c] if c < len(row) else "(missing)"
+                data[t, k] = float(value.replace(",", ".") if decimal_comma else value)
+            except ValueError:
                 raise DataError(f"{path}: row {t + 2}, column '{names[c]}': {value!r} is not a "
                                 "number; every frame needs a value in every used column") from None
     bad = ~np.isfinite(data)
     if bad.any():
         t, k = np.argwhere(bad)[0]
-        raise DataError(f"{path}: row {t + 2}, column '{names[(h_cols + r_cols)[k]]}' is "
+        raise DataError(f"{path}: row {t + 2}, column '{names[used[k]]}' is "
                         f"{data[t, k]} ({int(bad.any(axis=1).sum())} frame(s) affected); fill or "
                         "cut the gaps (e.g. interpolate tracking drop-outs) before importing")
     return data[:, :len(h_cols)], data[:, len(h_cols):]
 
 
+def _natural(path: Path, root: Path) -> list[object]:
+    """Sort key: 'rec2' before 'rec10' (numbers compared as numbers), by path under ``root``."""
+    parts = re.split(r"(\d+)", path.relative_to(root).as_posix().lower())
+    return [(0, int(x)) if x.isdigit() else (1, x) for x in parts]
+
+
 def _demo_files(folder: Path) -> dict[str, list[Path]]:
-    """action folder name -> its CSV files in name order."""
-    out = {d.name: sorted(p for p in d.iterdir() if p.suffix.lower() == ".csv")
-           for d in sorted(folder.iterdir()) if d.is_dir()}
-    return {a: files for a, files in out.items() if files}
+    """action folder name -> its CSV files (sub-folders included, hidden files skipped), in
+    natural name order."""
+    out = {}
+    for d in sorted(folder.iterdir()):
+        if not d.is_dir() or d.name.startswith("."):
+            continue
+        files = [p for p in d.rglob("*") if p.is_file() and p.suffix.lower() == ".csv"
+                 and not any(part.startswith(".") for part in p.relative_to(d).parts)]
+        if files:
+            out[d.name] = sorted(files, key=lambda p, d=d: _natural(p, d))
+    return out
+
+
+def collect(directory: str | os.PathLike, test_fraction: float | None = None
+            ) -> dict[str, dict[str, list[Path]]]:
+    """The files of each split and action that :func:`csv_to_demos` reads (layout checked)."""
+    root = Path(directory)
+    if not root.is_dir():
+        raise DataError(f"{root}: not a directory of demonstrations")
+    split_dirs = (root / "train").is_dir(), (root / "test").is_dir()
+    if any(split_dirs):
+        if not all(split_dirs):
+            raise DataError(f"{root}: has a {'train' if split_dirs[0] else 'test'}/ folder but no "
+                            f"{'test' if split_dirs[0] else 'train'}/ folder; give both, or put the "
+                            "action folders directly in it and pass a test fraction")
+        if test_fraction is not None:
+            raise DataError(f"{root}: has train/ and test/ folders; a test fraction would ignore "
+                            "them. Drop the test fraction.")
+        return {"train": _demo_files(root / "train"), "test": _demo_files(root / "test")}
+    if test_fraction is None or not 0 < test_fraction < 1:
+        raise DataError(f"{root}: no train/ and test/ folders, so give a test fraction in (0, 1) "
+                        "(e.g. 0.2: the last 20 % of each action's files in name order)")
+    files: dict[str, dict[str, list[Path]]] = {"train": {}, "test": {}}
+    for action, paths in _demo_files(root).items():
+        n_test = max(1, int(round(test_fraction * len(paths))))
+        if len(paths) - n_test < 1:
+            raise DataError(f"{root / action}: {len(paths)} file(s) cannot be split into train "
+                            f"and test; record more demonstrations of '{action}'")
+        files["train"][action], files["test"][action] = paths[:-n_test], paths[-n_test:]
+    return files
 
 
 def csv_to_demos(directory: str | os.PathLike, out: str | os.PathLike, *, name: str,
@@ -114,31 +174,9 @@ def csv_to_demos(directory: str | os.PathLike, out: str | os.PathLike, *, name: 
     ``save_kw`` go to ``save_demos`` (units, description, window). Returns ``out``.
     """
     root = Path(directory)
-    if not root.is_dir():
-        raise DataError(f"{root}: not a directory of demonstrations")
     if robot_kind not in ROBOT_KINDS:
         raise DataError(f"robot_kind '{robot_kind}': use one of {ROBOT_KINDS}")
-    split_dirs = (root / "train").is_dir(), (root / "test").is_dir()
-    if any(split_dirs):
-        if not all(split_dirs):
-            raise DataError(f"{root}: has a {'train' if split_dirs[0] else 'test'}/ folder but no "
-                            f"{'test' if split_dirs[0] else 'train'}/ folder; give both, or put the "
-                            "action folders directly in it and pass a test fraction")
-        if test_fraction is not None:
-            raise DataError(f"{root}: has train/ and test/ folders; a test fraction would ignore "
-                            "them. Drop the test fraction.")
-        files = {"train": _demo_files(root / "train"), "test": _demo_files(root / "test")}
-    else:
-        if test_fraction is None or not 0 < test_fraction < 1:
-            raise DataError(f"{root}: no train/ and test/ folders, so give a test fraction in (0, 1) "
-                            "(e.g. 0.2: the last 20 % of each action's files in name order)")
-        files = {"train": {}, "test": {}}
-        for action, paths in _demo_files(root).items():
-            n_test = max(1, int(round(test_fraction * len(paths))))
-            if len(paths) - n_test < 1:
-                raise DataError(f"{root / action}: {len(paths)} file(s) cannot be split into train "
-                                f"and test; record more demonstrations of '{action}'")
-            files["train"][action], files["test"][action] = paths[:-n_test], paths[-n_test:]
+    files = collect(root, test_fraction)
     found = sorted(set(files["train"]) | set(files["test"]))
     if not found:
         raise DataError(f"{root}: no <action>/*.csv files found (layout: "

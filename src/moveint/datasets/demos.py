@@ -24,6 +24,7 @@ human-human rows.
 from __future__ import annotations
 
 import json
+import math
 import numbers
 import os
 from collections.abc import Sequence
@@ -108,8 +109,10 @@ def _check_meta(meta: dict, where: str) -> None:
     window = meta.get("window", WINDOW)
     if isinstance(window, bool) or not isinstance(window, int) or window < 1:
         raise DataError(f"{where}: window must be a whole number of frames >= 1, not {window!r}")
-    if not float(meta.get("sample_rate", 0)) > 0:
-        raise DataError(f"{where}: sample_rate must be > 0 Hz, not {meta.get('sample_rate')}")
+    rate = float(meta.get("sample_rate", 0))
+    if not (math.isfinite(rate) and rate > 0):
+        raise DataError(f"{where}: sample_rate must be a finite number of Hz > 0, not "
+                        f"{meta.get('sample_rate')}")
 
 
 def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: Sequence[Demo], *,

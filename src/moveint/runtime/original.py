@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -45,7 +46,7 @@ RENAMES = {"robot_std.weight": "robot_std.0.weight", "robot_std.bias": "robot_st
 _np_scalar = np._core.multiarray.scalar if hasattr(np, "_core") else np.core.multiarray.scalar
 ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
                               (_np_scalar, "numpy.core.multiarray.scalar"),
-                              *(type(np.dtype(c)) for c in "?bhilqBHILQefdg")]
+                              *(type(np.dtype(c)) for c in "?bhilqBHILQefdgUS")]
 
 
 def load_original(path: str | os.PathLike) -> dict[str, Any]:
@@ -124,6 +125,10 @@ def _describe(info: DatasetInfo) -> str:
 def _activation(state: dict[str, torch.Tensor], args: dict[str, Any], path: Path) -> str:
     """args.activation as our name; a learned activation (PReLU: 1-D weights) is refused."""
     learned = sorted(k for k, v in state.items() if k.endswith(".weight") and v.ndim < 2)
+    if "activation" not in args and not learned:
+        warnings.warn(f"{path}: args has no 'activation'; assuming LeakyReLU, the original code's "
+                      "default. If the model was trained with another one, predictions will be "
+                      "wrong: add args.activation to the file.", stacklevel=3)
     name = str(args.get("activation", "LeakyReLU"))
     try:
         if learned:

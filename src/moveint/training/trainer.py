@@ -14,6 +14,7 @@ import math
 import os
 import platform
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -105,6 +106,17 @@ def initialise_from(net: MoVEInt, source: Path) -> list[str]:
     if not (source / ck.BEST).is_file():
         raise CheckpointError(f"{source}: no {ck.BEST} to initialise from; --init-from takes a "
                               "run directory written by `moveint train`")
+    src_cfg = ck.load_json(source / ck.CONFIG) if (source / ck.CONFIG).is_file() else {}
+    if src_cfg.get("method", "moveint") != "moveint":
+        raise CheckpointError(f"{source}: a {src_cfg['method']} run; --init-from takes a MoVEInt "
+                              "run (its tensor names are MoVEInt's)")
+    theirs = src_cfg.get("model", {})
+    differ = [f"{k} {theirs[k]!r} (source) vs {getattr(net.cfg, k)!r}" for k in
+              ("activation", "head_activation", "decoder_output_activation") if k in theirs
+              and theirs[k] != getattr(net.cfg, k)]
+    if differ:
+        warnings.warn(f"{source}: its weights were trained with {'; '.join(differ)} (this model); "
+                      "they are copied anyway, but start from a different function", stacklevel=2)
     weights = ck.load_weights(source / ck.BEST)
     own = net.state_dict()
     taken = [k for k, v in weights.items() if k in own and own[k].shape == v.shape]
@@ -213,20 +225,31 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise RuntimeError("--device cuda was given but no CUDA device is available")
 
+    n_epochs = config.epochs
+    fit, val = split_validation(ds, config.val_fraction, config.val_seed)
+    if len(val) == 0 and (config.patience is not None or config.refit):
+        raise ConfigError(
+            f"'{ds.name}': val_fraction {config.val_fraction} holds out no trajectory (an action "
+            f"needs >= 3 training trajectories to give one; counts per action: "
+            f"{np.bincount(ds.actions).tolist()}), so patience / refit have nothing to select on. "
+            "Drop them, or record more demonstrations.")
+    init_record = None
     if config.init_from is not None and not (run / ck.STATE).exists():
         with torch.random.fork_rng():  # check the source before a run directory is written
-            initialise_from(MoVEInt(model), Path(config.init_from))
+            probe = MoVEInt(model)
+            taken = initialise_from(probe, Path(config.init_from))
+        init_record = {"run": str(config.init_from), "copied": len(taken),
+                       "not_copied": sorted(set(probe.state_dict()) - set(taken))}
     if not (run / ck.CONFIG).exists():
         run.mkdir(parents=True, exist_ok=True)
         ck.save_json(run / ck.CONFIG, {
             "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
             "model": model.to_dict(),
             "train": config.to_dict(), "data": data_record(ds.info),
+            **({"initialised_from": init_record} if init_record else {}),
             "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
                          "python": platform.python_version()}})
         (run / ck.HISTORY).unlink(missing_ok=True)
-    n_epochs = config.epochs
-    fit, val = split_validation(ds, config.val_fraction, config.val_seed)
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,
                        tensorboard=tensorboard,
