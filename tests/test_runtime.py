@@ -18,6 +18,7 @@ from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.runtime import (
     PEPPER_RIGHT_ARM_LIMITS,
     BodyFrame,
+    ConventionWarning,
     ObservationError,
     PolicyOptions,
     ReactivePolicy,
@@ -563,7 +564,7 @@ def test_millimetre_hint_names_what_works(tmp_path):
     left = np.array([0.0, 340.0, 0.0])
     skel = {"right_shoulder": mm[0][0:3], "right_elbow": mm[0][3:6] + 400.0,
             "right_wrist": mm[0][6:9] + 800.0, "left_shoulder": mm[0][0:3] + left}
-    with pytest.raises(ObservationError, match=r"body_frame=BodyFrame\(\.\.\., scale=0\.001\)"):
+    with pytest.raises(ObservationError, match=r"body_frame=BodyFrame\(\.\.\., scale=0\.001 or 0\.01\)"):
         pol.step_skeleton(skel)
     assert not pol.body_frame.fixed  # a rejected frame does not fix the body frame
 
@@ -620,3 +621,47 @@ def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
     pol.reset()
     with pytest.raises(ObservationError, match="finite time"):
         pol.step(frames[0], stamp=float("nan"))
+
+
+def _stream_quietly(pol, frames):  # noqa: ANN001, ANN202
+    """reset, stream ``frames``; the ConventionWarning messages raised."""
+    import warnings as w
+
+    pol.reset()
+    with w.catch_warnings(record=True) as caught:
+        w.simplefilter("always")
+        pol.run(frames)
+    return [str(c.message) for c in caught if issubclass(c.category, ConventionWarning)]
+
+
+def test_convention_check_is_quiet_on_real_frames_and_names_the_fix(pepper_run, data_dir):
+    """Mirrored, reversed, centimetre and shifted frames are reported; recorded ones are not."""
+    cfg = ck.load_json(pepper_run / ck.CONFIG)
+    stats = cfg["observation_stats"]
+    assert stats["mean"] == pytest.approx(load("nuisi-pepper", "train", data_dir).position_stats()["mean"])
+    pol = ReactivePolicy.from_run(pepper_run, "numpy")
+    for traj in load("nuisi-pepper", "test", data_dir):  # every recorded test partner: quiet
+        assert _stream_quietly(pol, traj.human[:, :9]) == [] and pol.convention_note is None
+    arm = load("nuisi-pepper", "test", data_dir)[0].human[:, :9].reshape(-1, 3, 3)
+    cases = {
+        "mirrored": (arm * [1, -1, 1], "the closest re-mapping that fits: y replaced by -y."),
+        "swapped": (arm[..., [0, 2, 1]], "fits: y replaced by z, z replaced by y."),
+        "reversed": (arm[:, ::-1], "fits: the joints in reverse order."),
+        "centimetres": (arm * 100, "fits: centimetres (multiply by 0.01)."),
+        "shifted": (arm + [0, 0.3, 0], "human.shoulder.y averages"),  # another origin
+    }
+    # centimetres mostly trip the 10 m units check first; without it, this check names them
+    unchecked = ReactivePolicy.from_run(pepper_run, "numpy", check_units=False)
+    for name, (frames, fix) in cases.items():
+        pol = unchecked if name == "centimetres" else pol
+        got = _stream_quietly(pol, frames.reshape(-1, 9))
+        assert len(got) == 1, name  # once per interaction, after the first frames
+        assert fix in got[0] and "left/right, the joint order (human.shoulder, human.elbow, " \
+            "human.wrist)" in got[0], (name, got[0])
+        assert pol.convention_note is not None and pol.convention_note in got[0]
+    # switched off, or a run without stats (written before this check existed): no check
+    pol = ReactivePolicy.from_run(pepper_run, "numpy")
+    quiet = ReactivePolicy.from_run(pepper_run, "numpy", check_convention=False)
+    assert _stream_quietly(quiet, arm[:, ::-1].reshape(-1, 9)) == []
+    old = ReactivePolicy(pol.model, pol.info, cfg["model"])
+    assert _stream_quietly(old, arm[:, ::-1].reshape(-1, 9)) == []

@@ -84,8 +84,9 @@ def test_import_matches_the_original_forward(tmp_path):
     want = ref.predict(x)
     assert (want < 0).any() and (want > 0).any()
     torch.testing.assert_close(model.predict(x)["robot"], want, atol=1e-5, rtol=1e-5)
-    # the streaming runtime runs it too (its own kernels, from the safetensors weights)
-    pol = ReactivePolicy.from_run(run, "numpy", limits=None)
+    # the streaming runtime runs it too (its own kernels, from the safetensors weights); the
+    # random frames are no body-frame arm, which the convention check would rightly report
+    pol = ReactivePolicy.from_run(run, "numpy", limits=None, check_convention=False)
     frames = np.random.default_rng(0).normal(0, 0.1, (30, 9))
     got = [r.window.reshape(-1) for r in pol.run(frames) if r.updated]
     feats = np.concatenate([frames, np.diff(frames, axis=0, prepend=frames[:1])], 1)

@@ -118,6 +118,17 @@ class InteractionDataset(Sequence[Trajectory]):
             row["max_len"] = max(row["max_len"], t.length)
         return dict(sorted(out.items()))
 
+    def position_stats(self) -> dict[str, object]:
+        """Mean and std over every frame of the human *positions* (the runtime's observations).
+
+        Stored with a run, so the streaming policy can tell when live frames follow another
+        convention (axes, joint order, units, origin) than the training data.
+        """
+        n_pos = len(self.info.human_layout) // 2
+        frames = np.concatenate([t.human[:, :n_pos] for t in self.trajectories])
+        return {"mean": frames.mean(0).tolist(), "std": frames.std(0).tolist(),
+                "frames": int(len(frames))}
+
     def subset(self, indices: Sequence[int], split: str | None = None) -> InteractionDataset:
         return InteractionDataset(self.info, split or self.split,
                                   [self.trajectories[i] for i in indices])

@@ -26,7 +26,7 @@ import moveint
 from moveint import activations as acts
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, MoveintError
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.runtime.export import file_sha256
 from moveint.training import checkpoint as ck
@@ -193,6 +193,14 @@ def _jsonable(v: Any) -> Any:
     return repr(v)
 
 
+def _stats(dataset: str) -> dict[str, Any]:
+    """The training positions' stats for the runtime's convention check, if the data is here."""
+    try:
+        return {"observation_stats": registry.load(dataset, "train").position_stats()}
+    except MoveintError:  # data not present: the run works, without that check
+        return {}
+
+
 def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | os.PathLike,
                       force: bool = False) -> Path:
     """Write ``out`` (config.json + model.safetensors) from an original checkpoint; returns it.
@@ -239,6 +247,7 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     config = {
         "method": "moveint", "dataset": info.name, "dims": [cfg.input_dim, cfg.target_dim],
         "model": cfg.to_dict(), "data": registry.data_record(info),
+        **_stats(dataset),
         "imported": {"file": str(path.resolve()), "sha256": file_sha256(path),
                      "epoch": _jsonable(obj.get("epoch")),
                      "args": {k: _jsonable(v) for k, v in args.items()}},

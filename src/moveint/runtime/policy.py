@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +38,7 @@ from moveint.runtime.conventions import (
 )
 from moveint.runtime.fastops import all_finite, post_command
 from moveint.runtime.features import FeatureStream
+from moveint.runtime.plausibility import CHECK_FRAMES, ConventionWarning, convention_mismatch
 from moveint.runtime.skeleton import BodyFrame, default_origin, skeleton_array
 
 BACKENDS = ("auto", "numba", "numpy", "torch", "onnx")
@@ -123,6 +125,9 @@ class PolicyOptions:
     initial_command: Sequence[float] | None = None  # command before the first prediction
     body_frame: BodyFrame | None = None  # for step_skeleton (default: the dataset's convention)
     check_units: bool = True  # refuse a first frame farther than 10 m from the origin (mm?)
+    # warn (ConventionWarning) when an interaction's first frames sit far from the training
+    # positions (axes, mirror, joint order, units, origin; runtime.plausibility)
+    check_convention: bool = True
 
     def __post_init__(self) -> None:
         """Refuse a value that would silently misbehave (NaN passes every comparison)."""
@@ -162,8 +167,9 @@ class PolicyOptions:
         if self.body_frame is not None and not isinstance(self.body_frame, BodyFrame):
             raise ConfigError(f"body_frame={self.body_frame!r}: must be a "
                               "moveint.runtime.BodyFrame or None")
-        if not isinstance(self.check_units, bool | np.bool_):
-            raise ConfigError(f"check_units={self.check_units!r}: must be True or False")
+        for name in ("check_units", "check_convention"):
+            if not isinstance(getattr(self, name), bool | np.bool_):
+                raise ConfigError(f"{name}={getattr(self, name)!r}: must be True or False")
 
 
 def _finite(v: object) -> bool:
@@ -209,8 +215,12 @@ class ReactivePolicy:
     """Streaming MoVEInt controller for one robot; not thread-safe (one loop drives it)."""
 
     def __init__(self, model: StepFunction, info: DatasetInfo, model_cfg: Mapping[str, Any],
-                 options: PolicyOptions | None = None) -> None:
+                 options: PolicyOptions | None = None,
+                 observation_stats: Mapping[str, Any] | None = None) -> None:
         self.model, self.info = model, info
+        # training positions' mean / std (config.json "observation_stats"); None: no check
+        self.observation_stats = observation_stats
+        self.convention_note: str | None = None  # set when the convention check fires
         self.options = opts = options or PolicyOptions()
         self.window = int(model_cfg.get("window", info.window))
         if (model_cfg["input_dim"], model_cfg["target_dim"]) != (info.input_dim, info.target_dim):
@@ -269,7 +279,8 @@ class ReactivePolicy:
         run = Path(run_dir)
         opts = PolicyOptions(**options)
         step, cfg = _make_backend(backend, run, weights, onnx_path)
-        return cls(step, registry.info_for_run(cfg), cfg["model"], opts)
+        return cls(step, registry.info_for_run(cfg), cfg["model"], opts,
+                   cfg.get("observation_stats"))
 
     # -- state ---------------------------------------------------------------------------------
     def reset(self) -> None:
@@ -288,6 +299,9 @@ class ReactivePolicy:
         self._last: np.ndarray | None = None  # the latest model output (read-only)
         self._held_reason = ""
         self._stamp: float | None = None  # the previous frame's capture time (step(stamp=))
+        self.convention_note = None
+        check = self.options.check_convention and self.observation_stats is not None
+        self._seen: list[np.ndarray] | None = [] if check else None  # frames for the check
 
     @property
     def hidden_state(self) -> np.ndarray:
@@ -428,16 +442,20 @@ class ReactivePolicy:
             pos = raw
         if self._fresh:
             if self.options.check_units and np.abs(pos).max() > 10.0:
-                fix = ("pass body_frame=BodyFrame(..., scale=0.001) to from_run" if frame is not None
-                       else "divide the positions by 1000 before step(); BodyFrame(scale=...) "
-                       "applies only to step_skeleton")
+                fix = ("pass body_frame=BodyFrame(..., scale=0.001 or 0.01) to from_run"
+                       if frame is not None else "divide the positions by 1000 (or 100 for "
+                       "centimetres) before step(); BodyFrame(scale=...) applies only to "
+                       "step_skeleton")
                 if frame is not None:
                     frame.reset()  # do not keep a body frame fixed from a rejected frame
                 raise ObservationError(f"first frame {np.round(pos, 3).tolist()} lies more than "
                                        "10 m from the origin; positions must be metres in the "
-                                       f"dataset's body frame (millimetres? {fix}). Nothing was "
-                                       "fed to the model; the next frame is checked again")
+                                       f"dataset's body frame (millimetres or centimetres? {fix}). "
+                                       "Nothing was fed to the model; the next frame is checked "
+                                       "again")
             self._fresh = False  # only a frame that passed the check starts the stream
+        if self._seen is not None:
+            self._check_convention(pos)
         self._held_reason = ""
         n = self._stream.push(pos, self._consume)
         held = bool(self._held_reason)
@@ -451,6 +469,19 @@ class ReactivePolicy:
         return self._result(status, updated=updated, clamped=clamped, rate_limited=limited,
                             filled=self._stream.last_filled,
                             restarted=self._stream.last_restarted)
+
+    def _check_convention(self, pos: np.ndarray) -> None:
+        """Collect an interaction's first frames; then compare them once with the training."""
+        assert self._seen is not None
+        self._seen.append(pos.copy())
+        if len(self._seen) < CHECK_FRAMES:
+            return
+        frames, self._seen = np.stack(self._seen), None  # once per interaction
+        note = convention_mismatch(frames, self.observation_stats, self.layout)  # type: ignore[arg-type]
+        if note is not None:
+            self.convention_note = f"{self.info.name}: {note}"
+            warnings.warn(self.convention_note + " (PolicyOptions(check_convention=False) "
+                          "silences this)", ConventionWarning, stacklevel=4)
 
     def _consume(self, win: np.ndarray) -> None:
         """Run the model on one ready window (w F,) and keep the state and prediction."""

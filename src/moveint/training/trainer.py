@@ -246,6 +246,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
             "model": model.to_dict(),
             "train": config.to_dict(), "data": data_record(ds.info),
+            "observation_stats": ds.position_stats(),  # training split only (runtime checks)
             **({"initialised_from": init_record} if init_record else {}),
             "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
                          "python": platform.python_version()}})
