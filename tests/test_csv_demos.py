@@ -150,3 +150,15 @@ def test_spreadsheet_quirks_and_folder_conventions(tmp_path, capsys):
     with pytest.raises(DataError, match=r"dup\.csv: the header names column 'wrist_x' 2 times "
                        r"\(columns 7, 14"):
         read_csv(bad, JOINTS, ROBOT)
+
+
+@pytest.mark.parametrize("encoding", ["utf-16", "cp1252"])
+def test_spreadsheet_encodings(tmp_path, encoding):
+    """Excel's 'Unicode text' (UTF-16 with a mark) and older Windows exports read the same."""
+    h, r = _recording(20, 3)
+    _write(tmp_path / "a.csv", h, r)
+    text = (tmp_path / "a.csv").read_text().replace("time", "zeit (\u00e4)", 1)
+    (tmp_path / "b.csv").write_bytes(text.encode(encoding))
+    got_h, got_r = read_csv(tmp_path / "b.csv", JOINTS, ROBOT)
+    np.testing.assert_array_equal(got_h, h)
+    np.testing.assert_array_equal(got_r, r)

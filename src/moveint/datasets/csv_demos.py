@@ -64,14 +64,29 @@ def _columns(path: Path, header: dict[str, int], joints: Sequence[str], points: 
     return out
 
 
+def _decode(raw: bytes, path: Path) -> str:
+    """UTF-8 (with or without a byte-order mark), UTF-16 with its mark (Excel's "Unicode text"),
+    else Windows-1252 (older spreadsheets); the numbers are ASCII in all of them."""
+    if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
+        return raw.decode("utf-16")
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError:
+        pass
+    if b"\x00" in raw:
+        raise DataError(f"{path}: not a text CSV file (it holds NUL bytes)")
+    return raw.decode("cp1252", errors="replace")
+
+
 def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints: Sequence[str],
              robot_kind: str = "joints") -> tuple[np.ndarray, np.ndarray]:
     """One demonstration file -> human (T, 3 Jh) and robot (T, Jr or 3 Jr) float64 arrays."""
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8-sig")  # -sig: a spreadsheet's byte-order mark
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataError(f"{path}: cannot read it as a text CSV file ({exc})") from exc
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read it ({exc})") from exc
+    text = _decode(raw, path)
     lines = [ln for ln in text.splitlines() if ln.strip()]  # blank lines carry no frame
     if len(lines) < 2:
         raise DataError(f"{path}: needs a header row and at least one frame, has {len(lines)} line(s)")
