@@ -286,3 +286,9 @@ def test_missing_activation_is_assumed_leaky_relu_with_a_warning(tmp_path):
     x = torch.randn(10, 90) * 0.3
     torch.testing.assert_close(load_model(run)[0].predict(x)["robot"], ref.predict(x), atol=1e-5,
                                rtol=1e-5)
+
+
+def test_rmdn_ablation_checkpoint_is_named(tmp_path):
+    write_original(tmp_path / "r.pth", model="RMDN")
+    with pytest.raises(CheckpointError, match=r"r\.pth: args.model = 'RMDN'.*only MoVEInt"):
+        import_checkpoint(tmp_path / "r.pth", None, tmp_path / "run")

@@ -211,6 +211,10 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     path, run = Path(path), Path(out)
     obj = load_original(path)
     args = _args(obj)
+    if str(args.get("model", "RMDVAE")) == "RMDN":
+        raise CheckpointError(f"{path}: args.model = 'RMDN', the original code's ablation without "
+                              "the robot VAE (the MDN predicts robot frames directly); only "
+                              "MoVEInt (RMDVAE) checkpoints can be imported")
     trained = ORIGINAL_DATASETS.get(str(args.get("dataset")))
     if dataset is None:
         if trained is None:
