@@ -152,7 +152,7 @@ def test_spreadsheet_quirks_and_folder_conventions(tmp_path, capsys):
         read_csv(bad, JOINTS, ROBOT)
 
 
-@pytest.mark.parametrize("encoding", ["utf-16", "cp1252"])
+@pytest.mark.parametrize("encoding", ["utf-16", "utf-16-le", "utf-16-be", "cp1252"])
 def test_spreadsheet_encodings(tmp_path, encoding):
     """Excel's 'Unicode text' (UTF-16 with a mark) and older Windows exports read the same."""
     h, r = _recording(20, 3)
@@ -162,3 +162,9 @@ def test_spreadsheet_encodings(tmp_path, encoding):
     got_h, got_r = read_csv(tmp_path / "b.csv", JOINTS, ROBOT)
     np.testing.assert_array_equal(got_h, h)
     np.testing.assert_array_equal(got_r, r)
+
+
+def test_binary_file_is_named(tmp_path):
+    (tmp_path / "x.csv").write_bytes(b"\x00" * 64)
+    with pytest.raises(DataError, match=r"x\.csv: not a text CSV file \(it holds NUL bytes\)"):
+        read_csv(tmp_path / "x.csv", JOINTS, ROBOT)

@@ -635,33 +635,52 @@ def _stream_quietly(pol, frames):  # noqa: ANN001, ANN202
 
 
 def test_convention_check_is_quiet_on_real_frames_and_names_the_fix(pepper_run, data_dir):
-    """Mirrored, reversed, centimetre and shifted frames are reported; recorded ones are not."""
+    """Mirrored, swapped, rotated, reversed, centimetre and shifted frames are reported with an
+    instruction that, applied, brings the frames back; recorded partners are not reported."""
+    from moveint.runtime.plausibility import explanations
+
     cfg = ck.load_json(pepper_run / ck.CONFIG)
     stats = cfg["observation_stats"]
     assert stats["mean"] == pytest.approx(load("nuisi-pepper", "train", data_dir).position_stats()["mean"])
     pol = ReactivePolicy.from_run(pepper_run, "numpy")
     for traj in load("nuisi-pepper", "test", data_dir):  # every recorded test partner: quiet
         assert _stream_quietly(pol, traj.human[:, :9]) == [] and pol.convention_note is None
-    arm = load("nuisi-pepper", "test", data_dir)[0].human[:, :9].reshape(-1, 3, 3)
+    arm = load("nuisi-pepper", "test", data_dir)[3].human[:, :9].reshape(-1, 3, 3)
+    x, y, z = arm[..., 0], arm[..., 1], arm[..., 2]
+    # (given frames, expected instruction, the instruction applied to the given frames)
     cases = {
-        "mirrored": (arm * [1, -1, 1], "the closest re-mapping that fits: y replaced by -y."),
-        "swapped": (arm[..., [0, 2, 1]], "fits: y replaced by z, z replaced by y."),
-        "reversed": (arm[:, ::-1], "fits: the joints in reverse order."),
-        "centimetres": (arm * 100, "fits: centimetres (multiply by 0.01)."),
-        "shifted": (arm + [0, 0.3, 0], "human.shoulder.y averages"),  # another origin
+        "mirrored": (np.stack([x, -y, z], -1), "use your -y as y", lambda a: a * [1, -1, 1]),
+        "swapped": (np.stack([x, z, y], -1), "use your z as y, use your y as z",
+                    lambda a: a[..., [0, 2, 1]]),
+        "rotated": (np.stack([y, -x, z], -1), "use your -y as x, use your x as y",
+                    lambda a: np.stack([-a[..., 1], a[..., 0], a[..., 2]], -1)),
+        "reversed": (arm[:, ::-1], "give the joints in the other order", lambda a: a[:, ::-1]),
+        "centimetres": (arm * 100, "multiply by 0.01 (the positions look like centimetres)",
+                        lambda a: a * 0.01),
+        "shifted": (arm + [0, 0.3, 0], "subtract (", None),
     }
-    # centimetres mostly trip the 10 m units check first; without it, this check names them
-    unchecked = ReactivePolicy.from_run(pepper_run, "numpy", check_units=False)
-    for name, (frames, fix) in cases.items():
-        pol = unchecked if name == "centimetres" else pol
-        got = _stream_quietly(pol, frames.reshape(-1, 9))
+    unchecked = ReactivePolicy.from_run(pepper_run, "numpy", check_units=False)  # cm trip it
+    for name, (frames, fix, apply) in cases.items():
+        use = unchecked if name == "centimetres" else pol
+        got = _stream_quietly(use, frames.reshape(-1, 9))
         assert len(got) == 1, name  # once per interaction, after the first frames
         assert fix in got[0] and "left/right, the joint order (human.shoulder, human.elbow, " \
             "human.wrist)" in got[0], (name, got[0])
-        assert pol.convention_note is not None and pol.convention_note in got[0]
+        assert use.convention_note is not None and use.convention_note in got[0]
+        if apply is not None:  # following the instruction gives frames the check accepts
+            assert _stream_quietly(pol, apply(frames).reshape(-1, 9)) == [], name
+    # the shift is named with its size; the fix list is the fewest-change explanations
+    shifted = (arm + [0, 0.3, 0]).reshape(-1, 9)[:30].mean(0)
+    mean, std = np.array(stats["mean"]), np.maximum(np.array(stats["std"]), 0.03)
+    fixes = explanations(shifted, mean, std)
+    assert any(f.startswith("subtract (") and ", 0.3" in f for f in fixes), fixes
     # switched off, or a run without stats (written before this check existed): no check
-    pol = ReactivePolicy.from_run(pepper_run, "numpy")
     quiet = ReactivePolicy.from_run(pepper_run, "numpy", check_convention=False)
     assert _stream_quietly(quiet, arm[:, ::-1].reshape(-1, 9)) == []
     old = ReactivePolicy(pol.model, pol.info, cfg["model"])
     assert _stream_quietly(old, arm[:, ::-1].reshape(-1, 9)) == []
+    # unusable stats are reported when the policy is built, and the check is off
+    with pytest.warns(ConventionWarning, match="observation_stats cannot be used .*holds"):
+        broken = ReactivePolicy(pol.model, pol.info, cfg["model"],
+                                observation_stats={"mean": [0.0] * 6, "std": [1.0] * 6})
+    assert broken.observation_stats is None

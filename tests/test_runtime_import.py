@@ -159,11 +159,28 @@ def test_single_type_handover_names_its_dataset(tmp_path):
         import_checkpoint(tmp_path / "u.pth", None, tmp_path / "run")
 
 
-def test_import_cli_then_evaluate_and_play(tmp_path, data_dir, capsys):
+def test_import_cli_then_evaluate_and_play(tmp_path, data_dir, capsys, monkeypatch):
     write_original(tmp_path / "orig.pth")
     assert run_cli(["import-checkpoint", str(tmp_path / "orig.pth"), "--out",
-                    str(tmp_path / "run")]) == 0  # dataset taken from args.dataset
-    assert "nuisi-pepper: 90 -> 20" in capsys.readouterr().out
+                    str(tmp_path / "run"), "--data-dir", str(data_dir)]) == 0  # dataset from args
+    out = capsys.readouterr().out
+    assert "nuisi-pepper: 90 -> 20" in out and "training position stats stored" in out
+    from moveint.training import checkpoint as ck
+
+    stats = ck.load_json(tmp_path / "run" / ck.CONFIG)["observation_stats"]
+    assert stats == load("nuisi-pepper", "train", data_dir).position_stats()
+    import moveint.runtime.original as orig
+    from moveint.errors import DataError
+
+    def absent(*_a, **_k):  # noqa: ANN002, ANN003, ANN202 - the data file is not on this machine
+        raise DataError("not found")
+
+    monkeypatch.setattr(orig.registry, "load", absent)
+    assert run_cli(["import-checkpoint", str(tmp_path / "orig.pth"), "--out",
+                    str(tmp_path / "run2")]) == 0
+    assert "convention check: off for this run" in capsys.readouterr().out
+    assert "observation_stats" not in ck.load_json(tmp_path / "run2" / ck.CONFIG)
+    monkeypatch.undo()
     result = evaluate(tmp_path / "run", "test", data_dir, save=False)
     assert len(result.scores) == 4 and all(np.isfinite(s.mean) for s in result.scores)
     assert run_cli(["play", str(tmp_path / "run"), "--trajectory", "0", "--data-dir",

@@ -211,7 +211,7 @@ def test_val_fraction_zero_trains_on_everything_and_keeps_the_last_epoch(tmp_pat
 
 
 def test_cli_init_from_checks_the_source_first_and_resume_does_not_need_it(tmp_path, capsys,
-                                                                           kill_training):
+                                                                           kill_training, monkeypatch):
     src = tmp_path / "src"
     assert main(["train", "--dataset", "synthetic", "--out", str(src), "--epochs", "1",
                  "--no-eval"]) == 0
@@ -238,6 +238,8 @@ def test_cli_init_from_checks_the_source_first_and_resume_does_not_need_it(tmp_p
     shutil.rmtree(src)  # resuming continues from the run's own weights, not from src
     assert main(["train", "--resume", str(run), "--no-eval"]) == 0
     assert ck.load_state(run / ck.STATE)["finished"]
+    monkeypatch.chdir(tmp_path)  # the same source given relative is the same setting
+    assert main(["train", "--resume", str(run), "--init-from", "src", "--no-eval"]) == 0
     ref = train("synthetic", tmp_path / "again", config=TrainConfig(epochs=3), progress=False,
                 tensorboard=False)
     assert not torch.equal(_weights(ref)["robot_decoder.4.weight"], _weights(run)["robot_decoder.4.weight"])

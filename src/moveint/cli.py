@@ -117,8 +117,11 @@ def _check_resume_flags(args: argparse.Namespace) -> None:
     from moveint.training import checkpoint as ck
 
     saved = ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {})
-    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {saved.get(k)})" for k in TRAIN_FLAGS
-             if getattr(args, k) is not None and getattr(args, k) != saved.get(k)]
+    asked = {k: getattr(args, k) for k in TRAIN_FLAGS if getattr(args, k) is not None}
+    if "init_from" in asked:  # recorded absolute (_train_config)
+        asked["init_from"] = str(Path(asked["init_from"]).resolve())
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {saved.get(k)})"
+             for k, v in asked.items() if v != saved.get(k)]
     if clash:
         raise ConfigError(f"{args.resume}: --resume continues the run with its own settings; "
                           f"{', '.join(clash)} would change it. Drop the flag(s), or train a new "

@@ -69,13 +69,19 @@ def _decode(raw: bytes, path: Path) -> str:
     else Windows-1252 (older spreadsheets); the numbers are ASCII in all of them."""
     if raw.startswith((b"\xff\xfe", b"\xfe\xff")):
         return raw.decode("utf-16")
+    if b"\x00" in raw:  # UTF-16 without its mark puts a NUL next to every ASCII character
+        even, odd = raw[0::2].count(0), raw[1::2].count(0)
+        if max(even, odd) > 0.4 * len(raw) / 2 and min(even, odd) == 0:
+            try:
+                return raw.decode("utf-16-be" if even else "utf-16-le")
+            except UnicodeDecodeError:
+                pass
+        raise DataError(f"{path}: not a text CSV file (it holds NUL bytes); export it as CSV "
+                        "(UTF-8)")
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError:
-        pass
-    if b"\x00" in raw:
-        raise DataError(f"{path}: not a text CSV file (it holds NUL bytes)")
-    return raw.decode("cp1252", errors="replace")
+        return raw.decode("cp1252", errors="replace")
 
 
 def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints: Sequence[str],

@@ -43,7 +43,7 @@ def cholesky_jitter(sigma: np.ndarray, eps: float = float(np.finfo(np.float32).e
         pass
     d = sigma.shape[-1]
     flat = np.asarray(sigma).reshape(-1, d, d)
-    out = np.empty_like(flat, dtype=np.result_type(flat.dtype, np.float64))
+    out = np.empty_like(flat, dtype=np.result_type(flat.dtype, np.float32))  # as the fast path
     eye = np.eye(d)
     for i, s in enumerate(flat):
         try:

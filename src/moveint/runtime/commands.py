@@ -32,13 +32,17 @@ def _import(args: argparse.Namespace) -> None:
     from moveint.runtime.original import import_checkpoint
     from moveint.training import checkpoint as ck
 
-    run = import_checkpoint(args.checkpoint, args.dataset, args.out, force=args.force)
+    run = import_checkpoint(args.checkpoint, args.dataset, args.out, force=args.force,
+                            data_dir=args.data_dir)
     cfg = ck.load_json(run / ck.CONFIG)
     m = cfg["model"]
     print(f"imported {args.checkpoint} -> {run} ({cfg['dataset']}: {m['input_dim']} -> "
           f"{m['target_dim']}, hidden {m['hidden']}, latent {m['latent_dim']}, "
           f"{m['num_components']} components, activation {m['activation']}, epoch "
           f"{cfg['imported']['epoch']})")
+    print("convention check: training position stats stored" if "observation_stats" in cfg else
+          "convention check: off for this run (the dataset's training file was not found; "
+          "pass --data-dir to store its position stats)")
     print(f"next: moveint evaluate {run}  |  moveint play {run} --trajectory 0")
 
 
@@ -94,7 +98,7 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
                          "when the rates differ")
     pl.set_defaults(func=_play)
 
-    im = sub.add_parser("import-checkpoint",
+    im = sub.add_parser("import-checkpoint", parents=[data_dir_parent],
                         help="convert a checkpoint of the original MoVEInt code to a run dir")
     im.add_argument("checkpoint", metavar="ORIGINAL.pth")
     im.add_argument("--dataset", default=None,

@@ -67,11 +67,13 @@ def pack(w: PolicyWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 # layer-table codes, written out so numba compiles them as constants (its cache does not see a
-# change in another module); checked against weights.ACTIVATION_CODES right here
+# change in another module); checked against weights.ACTIVATION_CODES right here. The acts.*
+# constants it also reads are torch.nn's fixed defaults.
 _CODES = {"none": 0, "leaky_relu": 1, "relu": 2, "relu6": 3, "tanh": 4, "sigmoid": 5, "elu": 6,
           "celu": 7, "selu": 8, "gelu": 9, "silu": 10, "mish": 11, "softplus": 12, "softsign": 13,
           "hardtanh": 14}
-assert _CODES == ACTIVATION_CODES, "kernels._act is out of step with moveint.activations"
+if _CODES != ACTIVATION_CODES:  # a developer error: fail at import, also under python -O
+    raise RuntimeError("runtime.kernels._act is out of step with moveint.activations")
 
 
 def _sigmoid(s: float) -> float:
@@ -262,7 +264,8 @@ _NP_ACT = {
     "softsign": lambda s: s / (1.0 + np.abs(s)),
     "hardtanh": lambda s: np.clip(s, -1.0, 1.0),
 }
-assert set(_NP_ACT) == set(ACTIVATION_CODES)
+if set(_NP_ACT) != set(ACTIVATION_CODES):
+    raise RuntimeError("runtime.kernels._NP_ACT is out of step with moveint.activations")
 
 
 class NumpyStep:

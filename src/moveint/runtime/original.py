@@ -193,20 +193,22 @@ def _jsonable(v: Any) -> Any:
     return repr(v)
 
 
-def _stats(dataset: str) -> dict[str, Any]:
+def _stats(dataset: str, data_dir: str | os.PathLike | None) -> dict[str, Any]:
     """The training positions' stats for the runtime's convention check, if the data is here."""
     try:
-        return {"observation_stats": registry.load(dataset, "train").position_stats()}
+        return {"observation_stats": registry.load(dataset, "train", data_dir).position_stats()}
     except MoveintError:  # data not present: the run works, without that check
         return {}
 
 
 def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | os.PathLike,
-                      force: bool = False) -> Path:
+                      force: bool = False, data_dir: str | os.PathLike | None = None) -> Path:
     """Write ``out`` (config.json + model.safetensors) from an original checkpoint; returns it.
 
     ``dataset`` defaults to the one named in ``args.dataset``; when both are given they must
-    agree. Existing runs are not overwritten unless ``force``.
+    agree. Existing runs are not overwritten unless ``force``. When the dataset's training file
+    is found (``data_dir``, else the usual places), its position stats are stored for the
+    runtime's convention check.
     """
     path, run = Path(path), Path(out)
     obj = load_original(path)
@@ -251,7 +253,7 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     config = {
         "method": "moveint", "dataset": info.name, "dims": [cfg.input_dim, cfg.target_dim],
         "model": cfg.to_dict(), "data": registry.data_record(info),
-        **_stats(dataset),
+        **_stats(dataset, data_dir),
         "imported": {"file": str(path.resolve()), "sha256": file_sha256(path),
                      "epoch": _jsonable(obj.get("epoch")),
                      "args": {k: _jsonable(v) for k, v in args.items()}},

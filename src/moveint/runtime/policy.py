@@ -38,7 +38,12 @@ from moveint.runtime.conventions import (
 )
 from moveint.runtime.fastops import all_finite, post_command
 from moveint.runtime.features import FeatureStream
-from moveint.runtime.plausibility import CHECK_FRAMES, ConventionWarning, convention_mismatch
+from moveint.runtime.plausibility import (
+    CHECK_FRAMES,
+    ConventionWarning,
+    convention_mismatch,
+    usable_stats,
+)
 from moveint.runtime.skeleton import BodyFrame, default_origin, skeleton_array
 
 BACKENDS = ("auto", "numba", "numpy", "torch", "onnx")
@@ -259,6 +264,12 @@ class ReactivePolicy:
         self._split = (d, d + n * d, d + n * d + n)
         self._dims = (self.window, self.frame_dim, n, *self._split)
         self._shape = (self.n_pos,)
+        if observation_stats is not None and opts.check_convention:
+            why = usable_stats(observation_stats, self.n_pos)
+            if why is not None:  # say so now, not on frame 30 of the first interaction
+                warnings.warn(f"{info.name}: the run's observation_stats cannot be used ({why}); "
+                              "the convention check is off", ConventionWarning, stacklevel=3)
+                self.observation_stats = None
         self.reset()
 
     @classmethod
@@ -481,7 +492,7 @@ class ReactivePolicy:
         if note is not None:
             self.convention_note = f"{self.info.name}: {note}"
             warnings.warn(self.convention_note + " (PolicyOptions(check_convention=False) "
-                          "silences this)", ConventionWarning, stacklevel=4)
+                          "silences this)", ConventionWarning, stacklevel=5)  # the step() caller
 
     def _consume(self, win: np.ndarray) -> None:
         """Run the model on one ready window (w F,) and keep the state and prediction."""

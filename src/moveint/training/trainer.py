@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 import moveint
+from moveint import activations as acts
 from moveint.datasets import InteractionDataset, data_record, load, split_validation
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
@@ -98,7 +99,7 @@ def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
     raise ValueError(f"unknown lr_schedule '{config.lr_schedule}' (constant or cosine)")
 
 
-def initialise_from(net: MoVEInt, source: Path) -> list[str]:
+def initialise_from(net: MoVEInt, source: Path, warn: bool = True) -> list[str]:
     """Copy the weights of run ``source`` whose names and shapes match; returns their names.
 
     The source must have been trained on training trajectories only (no test data).
@@ -111,10 +112,14 @@ def initialise_from(net: MoVEInt, source: Path) -> list[str]:
         raise CheckpointError(f"{source}: a {src_cfg['method']} run; --init-from takes a MoVEInt "
                               "run (its tensor names are MoVEInt's)")
     theirs = src_cfg.get("model", {})
+    def same(k: str) -> bool:
+        a, b = theirs[k], getattr(net.cfg, k)
+        return acts.canonical(a) == acts.canonical(b) if k == "activation" else a == b
+
     differ = [f"{k} {theirs[k]!r} (source) vs {getattr(net.cfg, k)!r}" for k in
               ("activation", "head_activation", "decoder_output_activation") if k in theirs
-              and theirs[k] != getattr(net.cfg, k)]
-    if differ:
+              and not same(k)]
+    if differ and warn:
         warnings.warn(f"{source}: its weights were trained with {'; '.join(differ)} (this model); "
                       "they are copied anyway, but start from a different function", stacklevel=2)
     weights = ck.load_weights(source / ck.BEST)
@@ -272,7 +277,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     net = MoVEInt(model).to(device)
     net.human_encoder.human_rnn.backend = config.gru_backend
     if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
-        initialise_from(net, Path(config.init_from))
+        initialise_from(net, Path(config.init_from), warn=False)  # warned by the check above
     # fused: one kernel for all parameters; ~15% faster steps for this many small tensors
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay,
                             fused=True)
