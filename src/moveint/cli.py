@@ -103,13 +103,18 @@ DATASET_HELP = ("a registered dataset (`moveint data list`) or the path of an ow
 TRAIN_FLAGS = ("epochs", "seed", "lr", "patience", "device", "refit", "val_fraction", "init_from")
 
 
-def _train_config(args: argparse.Namespace):  # noqa: ANN202
-    from moveint.training import TrainConfig
-
+def _train_flags(args: argparse.Namespace) -> dict:
+    """The TrainConfig fields given on the command line, as the run records them."""
     kw = {k: getattr(args, k) for k in TRAIN_FLAGS if getattr(args, k) is not None}
     if "init_from" in kw:  # recorded with the run: absolute, so it names the source from anywhere
         kw["init_from"] = str(Path(kw["init_from"]).resolve())
-    return TrainConfig(**kw)
+    return kw
+
+
+def _train_config(args: argparse.Namespace):  # noqa: ANN202
+    from moveint.training import TrainConfig
+
+    return TrainConfig(**_train_flags(args))
 
 
 def _check_resume_flags(args: argparse.Namespace) -> None:
@@ -117,11 +122,8 @@ def _check_resume_flags(args: argparse.Namespace) -> None:
     from moveint.training import checkpoint as ck
 
     saved = ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {})
-    asked = {k: getattr(args, k) for k in TRAIN_FLAGS if getattr(args, k) is not None}
-    if "init_from" in asked:  # recorded absolute (_train_config)
-        asked["init_from"] = str(Path(asked["init_from"]).resolve())
     clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {saved.get(k)})"
-             for k, v in asked.items() if v != saved.get(k)]
+             for k, v in _train_flags(args).items() if v != saved.get(k)]
     if clash:
         raise ConfigError(f"{args.resume}: --resume continues the run with its own settings; "
                           f"{', '.join(clash)} would change it. Drop the flag(s), or train a new "

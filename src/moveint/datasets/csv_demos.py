@@ -30,8 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from moveint.datasets.demos import ROBOT_KINDS, Demo, check_pair, save_demos
-from moveint.datasets.windowing import WINDOW
+from moveint.datasets.demos import ROBOT_KINDS, Demo, save_demos
 from moveint.errors import DataError
 
 _SEPARATORS = ("_", ".", " ", "/", "")
@@ -209,16 +208,15 @@ def csv_to_demos(directory: str | os.PathLike, out: str | os.PathLike, *, name: 
     missing = [a for a in names if a not in files["train"]]
     if missing:
         raise DataError(f"{root}: no training demonstrations for action(s) {missing}")
-    n_r = len(robot_joints) * (3 if robot_kind == "cartesian" else 1)
-    window = int(save_kw.get("window", WINDOW))  # type: ignore[call-overload]
     demos: dict[str, list[Demo]] = {}
+    sources: dict[str, list[str]] = {}
     for split in ("train", "test"):
-        demos[split] = []
+        demos[split], sources[split] = [], []
         for action in names:
             for p in files[split].get(action, []):
-                human, robot = read_csv(p, human_joints, robot_joints, robot_kind)
-                check_pair(human, robot, 3 * len(human_joints), n_r, window, str(p))  # names the file
-                demos[split].append((human, robot, action))
+                demos[split].append((*read_csv(p, human_joints, robot_joints, robot_kind), action))
+                sources[split].append(str(p))
     return save_demos(out, name, demos["train"], demos["test"], action_names=names,
                       human_joints=human_joints, robot_joints=robot_joints,
-                      sample_rate=sample_rate, robot_kind=robot_kind, **save_kw)  # type: ignore[arg-type]
+                      sample_rate=sample_rate, robot_kind=robot_kind, sources=sources,
+                      **save_kw)  # type: ignore[arg-type]

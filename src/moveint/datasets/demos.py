@@ -119,7 +119,7 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
                action_names: Sequence[str], human_joints: Sequence[str],
                robot_joints: Sequence[str], sample_rate: float, robot_kind: str = "joints",
                human_units: str = "m", robot_units: str | None = None, description: str = "",
-               window: int = WINDOW) -> Path:
+               window: int = WINDOW, sources: dict[str, Sequence[str]] | None = None) -> Path:
     """Write demonstrations as a ``moveint-demos/1`` file; returns its path.
 
     Each demo is ``(human, robot, action)``: ``human`` (T, 3 len(human_joints)) the tracked x, y, z
@@ -129,7 +129,8 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
     joints and "m" for cartesian robots. Every demo is checked here (numeric,
     finite, the declared columns, equal lengths, at least two windows), so a bad recording is
     reported when it is saved, not in the middle of training. The test split is what
-    ``moveint evaluate`` scores; training never reads it.
+    ``moveint evaluate`` scores; training never reads it. ``sources`` (split -> one name per
+    demo, e.g. the recording's file) names a bad demo in the error instead of its index.
     """
     path = Path(path)
     if not is_demos_path(path):
@@ -155,12 +156,13 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
             raise DataError(f"{path}: the {split} split is empty; give at least one demonstration")
         actions = []
         for i, demo in enumerate(split_demos):
-            where = f"{path}: {split} demonstration {i}"
+            where = (str(sources[split][i]) if sources and split in sources
+                     else f"{path}: {split} demonstration {i}")
             if isinstance(demo, (str, bytes)) or len(demo) != 3:
                 raise DataError(f"{where}: expected a (human, robot, action) triple, got "
                                 f"{type(demo).__name__} of length {len(demo)}")
             human, robot, action = demo
-            h, r = check_pair(human, robot, n_h, n_r, window, where)
+            h, r = _check_pair(human, robot, n_h, n_r, window, where)
             actions.append(_action_id(action, meta["action_names"], where))
             arrays[f"{split}/{i}/human"], arrays[f"{split}/{i}/robot"] = h, r
         arrays[f"{split}/actions"] = np.asarray(actions, dtype=np.int64)
@@ -179,7 +181,7 @@ def _names(v: Sequence[str]) -> Sequence[str]:
     return v if isinstance(v, str) else list(v)
 
 
-def check_pair(human: np.ndarray, robot: np.ndarray, n_h: int, n_r: int, window: int,
+def _check_pair(human: np.ndarray, robot: np.ndarray, n_h: int, n_r: int, window: int,
                 where: str) -> tuple[np.ndarray, np.ndarray]:
     h = check_trajectory(human, f"{where} (human, x y z per joint)", n_h, window)
     r = check_trajectory(robot, f"{where} (robot)", n_r, window)
@@ -232,7 +234,7 @@ def trajectories(arrays: dict[str, np.ndarray], info: DatasetInfo, split: str, p
     out = []
     for i, a in enumerate(np.asarray(_entry(arrays, f"{split}/actions", path)).ravel()):
         where = f"{path}[{split}/{i}]"
-        h, r = check_pair(_entry(arrays, f"{split}/{i}/human", path),
+        h, r = _check_pair(_entry(arrays, f"{split}/{i}/human", path),
                            _entry(arrays, f"{split}/{i}/robot", path), n_h, n_r, info.window, where)
         robot = with_velocity(r) if info.robot_is_cartesian else r.copy()  # r may be the cached array
         out.append(Trajectory(human=with_velocity(h), robot=robot,

@@ -243,6 +243,10 @@ class NumbaStep:
         return _step_jit(self.params, self.layers, self.meta, x, h)
 
 
+def _np_elu(s: np.ndarray) -> np.ndarray:  # also CELU(alpha=1)
+    return np.where(s > 0, s, acts.ELU_ALPHA * np.expm1(np.minimum(s, 0.0)))
+
+
 def _np_softplus(s: np.ndarray) -> np.ndarray:
     return np.where(s > acts.SOFTPLUS_THRESHOLD, s, np.log1p(np.exp(np.minimum(s, acts.SOFTPLUS_THRESHOLD))))
 
@@ -254,8 +258,8 @@ _NP_ACT = {
     "relu6": lambda s: np.clip(s, 0.0, 6.0),
     "tanh": np.tanh,
     "sigmoid": scipy.special.expit,
-    "elu": lambda s: np.where(s > 0, s, acts.ELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
-    "celu": lambda s: np.where(s > 0, s, acts.ELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
+    "elu": _np_elu,
+    "celu": _np_elu,
     "selu": lambda s: acts.SELU_SCALE * np.where(s > 0, s, acts.SELU_ALPHA * np.expm1(np.minimum(s, 0.0))),
     "gelu": lambda s: 0.5 * s * (1.0 + scipy.special.erf(s / np.sqrt(2.0))),
     "silu": lambda s: s * scipy.special.expit(s),

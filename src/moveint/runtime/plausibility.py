@@ -17,6 +17,7 @@ frames.
 from __future__ import annotations
 
 import itertools
+from typing import NamedTuple
 
 import numpy as np
 
@@ -32,24 +33,30 @@ class ConventionWarning(UserWarning):
     """Live observations look like another frame convention than the training data."""
 
 
-def _signed_permutations() -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
-    perms = list(itertools.permutations(range(3)))
-    signs = list(itertools.product((1, -1), repeat=3))
-    return [(p, s) for p in perms for s in signs]
+class _AxisMap(NamedTuple):
+    """new[..., i] = sign[i] * given[..., perm[i]], with what it changes and how to say it."""
+
+    perm: list[int]
+    sign: np.ndarray  # (3,)
+    changes: frozenset[str]  # one entry per axis it alters (empty: the identity)
+    text: str  # the instruction for the caller: "use your -y as x, use your x as y"
 
 
-_MAPS = _signed_permutations()  # 48: identity first
+def _axis_maps() -> list[_AxisMap]:
+    """The 48 signed permutations of x, y, z (the identity first)."""
+    axes, out = "xyz", []
+    for perm in itertools.permutations(range(3)):
+        for sign in itertools.product((1, -1), repeat=3):
+            moved = [(i, p, sg) for i, (p, sg) in enumerate(zip(perm, sign, strict=True))
+                     if (p, sg) != (i, 1)]
+            out.append(_AxisMap(list(perm), np.asarray(sign, dtype=np.float64),
+                                frozenset(f"{axes[i]}={sg * (p + 1)}" for i, p, sg in moved),
+                                ", ".join(f"use your {'-' if sg < 0 else ''}{axes[p]} as {axes[i]}"
+                                          for i, p, sg in moved)))
+    return out
 
 
-def _z(frames: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    return (frames.mean(0) - mean) / std
-
-
-def _describe(perm: tuple[int, ...], sign: tuple[int, ...]) -> str:
-    """The instruction for the caller: 'use your -y as y, your x as z' (changed axes only)."""
-    axes = "xyz"
-    return ", ".join(f"use your {'-' if sg < 0 else ''}{axes[p]} as {axes[i]}"
-                     for i, (p, sg) in enumerate(zip(perm, sign, strict=True)) if (p, sg) != (i, 1))
+_MAPS = _axis_maps()
 
 
 def usable_stats(stats: object, n_pos: int) -> str | None:
@@ -113,7 +120,7 @@ def explanations(live: np.ndarray, mean: np.ndarray, std: np.ndarray, most: int 
     scales = [(1.0, "")] + [(f, u) for f, u, lo, hi in ((0.01, "centimetres", 50, 200),
                                                          (0.001, "millimetres", 500, 2000))
                             if lo <= ratio <= hi]
-    found: list[tuple[int, float, str, frozenset]] = []  # (changes, score, text, the changes)
+    found: list[tuple[int, float, str, frozenset[str]]] = []  # (n changes, score, text, changes)
 
     def score(candidate: np.ndarray) -> float:
         return float(np.abs((candidate.reshape(-1) - mean) / std).max())
@@ -127,22 +134,17 @@ def explanations(live: np.ndarray, mean: np.ndarray, std: np.ndarray, most: int 
     for factor, unit in scales:
         for reverse in (False, True):
             j = (joints[::-1] if reverse else joints) * factor
-            for perm, sign in _MAPS:
-                changed = sum((p, sg) != (i, 1) for i, (p, sg) in enumerate(zip(perm, sign, strict=True)))
-                n = changed + bool(unit) + reverse
-                if n == 0:
-                    continue
-                s = score(j[:, list(perm)] * np.asarray(sign, dtype=np.float64))
-                if s > FIT_LIMIT:
-                    continue
-                what = ([f"multiply by {factor:g} (the positions look like {unit})"] if unit else [])
-                what += (["give the joints in the other order (yours come reversed)"] if reverse
-                         else [])
-                what += [_describe(perm, sign)] if changed else []
-                parts = {f"axis {i}: {p}{sg}" for i, (p, sg) in enumerate(zip(perm, sign, strict=True))
-                         if (p, sg) != (i, 1)} | ({unit} if unit else set()) | (
-                             {"reverse"} if reverse else set())
-                found.append((n, s, " and ".join(what), frozenset(parts)))
+            extra = frozenset({unit} if unit else set()) | frozenset({"reverse"} if reverse else set())
+            lead = ([f"multiply by {factor:g} (the positions look like {unit})"] if unit else []) + (
+                ["give the joints in the other order (yours come reversed)"] if reverse else [])
+            for m in _MAPS:
+                changes = m.changes | extra
+                if not changes:
+                    continue  # the frames as given: already known not to fit
+                s = score(j[:, m.perm] * m.sign)
+                if s <= FIT_LIMIT:
+                    found.append((len(changes), s, " and ".join(lead + ([m.text] if m.text else [])),
+                                  changes))
     if not found:
         return []
     # an exact inverse scores what real data scores (< 2); a shift (3 free numbers) can fit a

@@ -99,11 +99,18 @@ def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
     raise ValueError(f"unknown lr_schedule '{config.lr_schedule}' (constant or cosine)")
 
 
-def initialise_from(net: MoVEInt, source: Path, warn: bool = True) -> list[str]:
+def initialise_from(net: MoVEInt, source: Path) -> list[str]:
     """Copy the weights of run ``source`` whose names and shapes match; returns their names.
 
     The source must have been trained on training trajectories only (no test data).
     """
+    weights = matching_weights(net, source)
+    net.load_state_dict({**net.state_dict(), **weights})
+    return list(weights)
+
+
+def matching_weights(net: MoVEInt, source: Path) -> dict[str, torch.Tensor]:
+    """The tensors of run ``source`` that fit ``net`` by name and shape (checked, read once)."""
     if not (source / ck.BEST).is_file():
         raise CheckpointError(f"{source}: no {ck.BEST} to initialise from; --init-from takes a "
                               "run directory written by `moveint train`")
@@ -119,7 +126,7 @@ def initialise_from(net: MoVEInt, source: Path, warn: bool = True) -> list[str]:
     differ = [f"{k} {theirs[k]!r} (source) vs {getattr(net.cfg, k)!r}" for k in
               ("activation", "head_activation", "decoder_output_activation") if k in theirs
               and not same(k)]
-    if differ and warn:
+    if differ:
         warnings.warn(f"{source}: its weights were trained with {'; '.join(differ)} (this model); "
                       "they are copied anyway, but start from a different function", stacklevel=2)
     weights = ck.load_weights(source / ck.BEST)
@@ -128,8 +135,7 @@ def initialise_from(net: MoVEInt, source: Path, warn: bool = True) -> list[str]:
     if "human_encoder.human_encoder.0.weight" not in taken:
         raise CheckpointError(f"{source}: no human-encoder weights of matching shape to "
                               "initialise from: its human input size differs from this model's")
-    net.load_state_dict({**own, **{k: weights[k] for k in taken}})
-    return taken
+    return {k: weights[k] for k in taken}
 
 
 def epoch_seed(seed: int, epoch: int, stream: int) -> int:
@@ -238,13 +244,13 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             f"needs >= 3 training trajectories to give one; counts per action: "
             f"{np.bincount(ds.actions).tolist()}), so patience / refit have nothing to select on. "
             "Drop them, or record more demonstrations.")
-    init_record = None
-    if config.init_from is not None and not (run / ck.STATE).exists():
+    init_record, init_weights = None, None
+    if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
         with torch.random.fork_rng():  # check the source before a run directory is written
             probe = MoVEInt(model)
-            taken = initialise_from(probe, Path(config.init_from))
-        init_record = {"run": str(config.init_from), "copied": len(taken),
-                       "not_copied": sorted(set(probe.state_dict()) - set(taken))}
+        init_weights = matching_weights(probe, Path(config.init_from))
+        init_record = {"run": str(config.init_from), "copied": len(init_weights),
+                       "not_copied": sorted(set(probe.state_dict()) - set(init_weights))}
     if not (run / ck.CONFIG).exists():
         run.mkdir(parents=True, exist_ok=True)
         ck.save_json(run / ck.CONFIG, {
@@ -276,8 +282,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     torch.manual_seed(config.seed)
     net = MoVEInt(model).to(device)
     net.human_encoder.human_rnn.backend = config.gru_backend
-    if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
-        initialise_from(net, Path(config.init_from), warn=False)  # warned by the check above
+    if init_weights is not None:  # read and checked before the run directory was written
+        net.load_state_dict({**net.state_dict(), **init_weights})
     # fused: one kernel for all parameters; ~15% faster steps for this many small tensors
     opt = torch.optim.AdamW(net.parameters(), lr=config.lr, weight_decay=config.weight_decay,
                             fused=True)
