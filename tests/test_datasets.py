@@ -10,7 +10,13 @@ from moveint.datasets import formats, registry
 from moveint.datasets.retarget import pepper_right_arm
 from moveint.datasets.transforms import resample, velocity, with_velocity
 from moveint.datasets.windowing import make_samples, num_windows
-from moveint.errors import DataError, DataNotFoundError
+from moveint.errors import DataError, DataNotFoundError, UnpublishedDataWarning
+
+
+def _unpublished():
+    """A fake file at a registered path must be named as not the published data."""
+    return pytest.warns(UnpublishedDataWarning, match="not the published data")
+
 
 PROTOCOL_WINDOWS = {
     ("nuisi-pepper", "train"): [3699, 2209, 1434, 1662],
@@ -136,17 +142,17 @@ def test_nan_names_trajectory_and_frame(tmp_path):
     bad[12, 4] = np.nan
     (tmp_path / "nuisi").mkdir()
     _nuisi_like_file(tmp_path / "nuisi", [_walk(30), bad], [_walk(30)])
-    with pytest.raises(DataError, match=r"train_data\]\[1\].*frame 12, column 4"):
+    with pytest.raises(DataError, match=r"train_data\]\[1\].*frame 12, column 4"), _unpublished():
         mds.load("nuisi-hhi", "train", tmp_path)
 
 
 def test_short_trajectory_and_wrong_columns(tmp_path):
     (tmp_path / "nuisi").mkdir()
     _nuisi_like_file(tmp_path / "nuisi", [_walk(30), _walk(9)], [_walk(30)])
-    with pytest.raises(DataError, match=r"\[1\]: 9 frames, shorter than two windows"):
+    with pytest.raises(DataError, match=r"\[1\]: 9 frames, shorter than two windows"), _unpublished():
         mds.load("nuisi-pepper", "train", tmp_path)
     _nuisi_like_file(tmp_path / "nuisi", [_walk(30, D=17)], [_walk(30)])
-    with pytest.raises(DataError, match=r"shape \(30, 17\), expected \(T, 18\)"):
+    with pytest.raises(DataError, match=r"shape \(30, 17\), expected \(T, 18\)"), _unpublished():
         mds.load("nuisi-pepper", "train", tmp_path)
 
 
@@ -311,7 +317,8 @@ def test_equal_length_trajectories_saved_as_one_object_array(tmp_path):
     np.savez_compressed(tmp_path / "nuisi" / "traj_data.npz",
                         train_data=np.array(train, dtype=object), train_labels=np.zeros(3),
                         test_data=np.array(test, dtype=object), test_labels=np.zeros(1))
-    ds = mds.load("nuisi-hhi", "train", tmp_path)
+    with _unpublished():
+        ds = mds.load("nuisi-hhi", "train", tmp_path)
     assert len(ds) == 3
     np.testing.assert_allclose(ds[2].human[:, :9], train[2][:, :9])
 
@@ -410,7 +417,7 @@ def test_other_datasets_counts_are_refused_but_subsets_load(tmp_path):
     labels["train_labels"] = labels["train_labels"][:31]
     _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(31)],
                      [_walk(12, seed=50 + i) for i in range(9)], labels=labels)
-    with pytest.warns(UserWarning, match="not the published data"):
+    with _unpublished():
         assert len(mds.load("nuisi-hhi", "train", tmp_path)) == 31
 
 

@@ -13,7 +13,7 @@ import torch
 from moveint import activations as acts
 from moveint.datasets import load, registry
 from moveint.datasets.transforms import resample, with_velocity
-from moveint.errors import MoveintError
+from moveint.errors import ConfigError, MoveintError
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.runtime import (
     PEPPER_RIGHT_ARM_LIMITS,
@@ -22,6 +22,7 @@ from moveint.runtime import (
     ObservationError,
     PolicyOptions,
     ReactivePolicy,
+    TimingWarning,
     offline_resample_step,
     rate_convention,
 )
@@ -272,6 +273,9 @@ def test_fast_ops_agree_with_their_numpy_fallbacks():
             f(w_, 18, value, prev[:3].repeat(3), vel)
         np.testing.assert_array_equal(wins[0], wins[1])
         np.testing.assert_array_equal(wins[0], wins[2])
+        steps = [f(value[:9], raw[:3].repeat(3) + trial) for f in
+                 (fo.max_joint_step, fo.max_joint_step_py, fo.max_joint_step_np)]
+        assert steps[0] > 0 and np.allclose(steps, steps[0], rtol=1e-14)
     for a in (np.ones(5), np.array([1.0, np.nan]), np.array([np.inf]), np.zeros(0)):
         assert fo.all_finite(a) == fo.all_finite_py(a) == fo.all_finite_np(a)
 
@@ -389,7 +393,7 @@ def test_command_smoothing_rate_limit_and_pepper_limits(tmp_path):
         np.testing.assert_allclose(b.command, s * a.command + (1 - s) * b.raw_command, atol=1e-12)
     custom = ReactivePolicy.from_run(run, FAST[0], limits={"RElbowRoll": (0.1, 0.2)})
     assert all(0.1 <= r.command[3] <= 0.2 for r in custom.run(frames) if r.command is not None)
-    with pytest.raises(ValueError, match="unknown joints"):
+    with pytest.raises(ValueError, match="unknown joint"):
         ReactivePolicy.from_run(run, FAST[0], limits={"elbow": (0, 1)})
 
 
@@ -592,8 +596,9 @@ def test_readme_robot_example_runs(tmp_path):
 
 def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
     """With capture times, a silently dropped frame (or two) counts as missing, exactly as None;
-    stamp jitter under a quarter period (intervals within half a period of nominal) changes
-    nothing; stamps must increase."""
+    capture jitter up to a third of a period changes nothing (gaps are counted against a frame
+    clock, not the previous stamp: a late frame then an early one are two frames); a repeated
+    or out-of-order frame is refused; a clock that steps back restarts the window."""
     run = random_run(tmp_path)
     frames = arm_motion(60)
     pol = ReactivePolicy.from_run(run, FAST[0])
@@ -611,13 +616,23 @@ def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
     pol.reset()
     plain = [pol.step(f) for f in frames]  # no stamps: as before
     pol.reset()
-    jitter = [pol.step(f, stamp=(t + rng.uniform(-0.24, 0.24)) / rate) for t, f in enumerate(frames)]
+    # +-1/3 period: the old previous-stamp rule counted a late-then-early pair as a dropped frame
+    # plus an extra one (8 extra frames over these 60)
+    stamps = (np.arange(60) + rng.uniform(-1 / 3, 1 / 3, 60)) / rate
+    jitter = [pol.step(f, stamp=t) for t, f in zip(stamps, frames, strict=True)]
     for a, b in zip(plain, jitter, strict=True):
+        assert a.frame == b.frame and not b.filled
         np.testing.assert_array_equal(a.window, b.window)
-    with pytest.raises(ObservationError, match="stamps must increase"):
-        pol.step(frames[0], stamp=0.0)
+    with pytest.raises(ObservationError, match="repeated or out-of-order frame"):
+        pol.step(frames[0], stamp=stamps[-1])  # the same stamp again: dropped, not counted
+    assert pol.step(frames[0], stamp=stamps[-1] + 1 / rate).frame == 60
     with pytest.raises(ObservationError, match="stamp=None after stamped frames"):
         pol.step(frames[0])
+    # the clock steps back by seconds: a new time base, the window restarts (not joined up)
+    with pytest.warns(TimingWarning, match="the clock stepped back"):
+        r = pol.step(frames[1], stamp=0.0)
+    assert r.restarted and r.status == "warming_up"
+    assert pol.step(frames[2], stamp=1 / rate).status == "warming_up"
     pol.reset()
     with pytest.raises(ObservationError, match="finite time"):
         pol.step(frames[0], stamp=float("nan"))
@@ -684,3 +699,111 @@ def test_convention_check_is_quiet_on_real_frames_and_names_the_fix(pepper_run, 
         broken = ReactivePolicy(pol.model, pol.info, cfg["model"],
                                 observation_stats={"mean": [0.0] * 6, "std": [1.0] * 6})
     assert broken.observation_stats is None
+
+
+def test_stamps_that_do_not_fit_input_rate_are_named(tmp_path):
+    """Millisecond stamps (every frame a "gap" of seconds: no command ever) and frames faster
+    than input_rate warn once per interaction with the fix; a too-fast stream's extra frames
+    are refused, so the kept ones are one period apart."""
+    run = random_run(tmp_path)
+    frames = arm_motion(80)
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    rate = pol.convention.input_rate
+    with pytest.warns(TimingWarning, match="divide milliseconds by 1e3") as w:
+        res = [pol.step(f, stamp=1e3 * t / rate) for t, f in enumerate(frames)]
+    assert len(w) == 1 and pol.timing_note is not None and all(r.command is None for r in res)
+    pol.reset()
+    assert pol.timing_note is None
+    errors = 0
+    with pytest.warns(TimingWarning, match="pass input_rate=60") as w:
+        for t, f in enumerate(arm_motion(160)):
+            try:
+                pol.step(f, stamp=t / (2 * rate))
+            except ObservationError:
+                errors += 1
+    assert len(w) == 1 and 75 <= errors <= 80  # about every other frame (0.5 periods: ties)
+    fast = ReactivePolicy.from_run(run, FAST[0], input_rate=2 * rate)  # told the right rate
+    [fast.step(f, stamp=t / (2 * rate)) for t, f in enumerate(arm_motion(160))]  # no warning
+    assert fast.timing_note is None
+
+
+def test_glitch_frames_are_held_and_a_relocated_partner_restarts(tmp_path):
+    """A frame whose joint jumps faster than max_speed (a tracker sentinel, a unit slip) is held
+    like a missing frame and filled from the next good one; a partner re-acquired elsewhere
+    restarts the window after max_gap held frames. The default passes NuiSI's own tracker
+    spikes (up to 20 m/s, in the training data)."""
+    run = random_run(tmp_path)
+    frames = arm_motion(60)
+    ref = ReactivePolicy.from_run(run, FAST[0]).run(frames)
+    pol = ReactivePolicy.from_run(run, FAST[0])
+    bad = frames.copy()
+    bad[30] += 1e3
+    res = pol.run(bad)
+    assert res[30].held and res[30].reason == "jump" and res[31].filled == 1
+    assert np.abs(res[31].window - ref[31].window).max() < 0.05
+    np.testing.assert_array_equal(res[29].window, ref[29].window)
+    pol.reset()
+    moved = frames.copy()
+    moved[30:, 0] += 2.0  # the shoulder 2 m away at once, then staying there: held once, then
+    res = pol.run(moved)  # accepted (2 m in 2 frames is within max_speed), the gap filled
+    assert res[30].reason == "jump" and not res[31].held and res[31].filled == 1
+    pol.reset()
+    moved[30:, 0] += 18.0  # 20 m: held for max_gap + 1 frames, then the window restarts there
+    res = pol.run(moved)
+    assert [r.reason for r in res[30:36]] == ["jump"] * 6 and res[36].restarted
+    assert not any(r.held for r in res[37:])
+    off = ReactivePolicy.from_run(run, FAST[0], max_speed=None).run(bad)
+    assert not off[30].held
+    spike = frames.copy()
+    spike[30] += np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.65, 0.0])  # 19.5 m/s at 30 Hz
+    pol.reset()
+    assert not any(r.held for r in pol.run(spike))
+    with pytest.raises(ConfigError, match="max_speed"):
+        ReactivePolicy.from_run(run, FAST[0], max_speed=0)
+
+
+def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
+    """initial_command is clamped like every command; after reset() the rate limit moves the
+    first command from the last one sent (or from reset(command=...), the robot's pose)."""
+    run = random_run(tmp_path)
+    pol = ReactivePolicy.from_run(run, FAST[0], initial_command=[0, 0, 0, 0])
+    r = pol.step(arm_motion(1)[0])
+    lo, hi = pol.limits
+    assert r.clamped and (r.command >= lo).all() and (r.command <= hi).all()
+    assert r.command[1] == PEPPER_RIGHT_ARM_LIMITS["RShoulderRoll"][1]
+    pol = ReactivePolicy.from_run(run, FAST[0], max_delta=0.005)
+    pol.run(arm_motion(40))
+    last = pol.step(arm_motion(41)[-1]).command
+    pol.reset()
+    first = next(r for r in pol.run(arm_motion(40, seed=3) + 0.3) if r.updated)
+    assert np.abs(first.command - last).max() <= 0.005 + 1e-12
+    pose = np.array([0.5, -0.5, 0.5, 0.5])
+    pol.reset(command=pose)
+    first = next(r for r in pol.run(arm_motion(40)) if r.updated)
+    assert np.abs(first.command - pose).max() <= 0.005 + 1e-12
+    with pytest.raises(ConfigError, match=r"reset\(command=...\) has 3 values"):
+        pol.reset(command=[0, 0, 0])
+
+
+def test_bad_limits_and_rates_raise_config_errors(tmp_path):
+    run = random_run(tmp_path)
+    for limits, match in [({"RElbowRoll": (0.1,)}, "must be a pair"),
+                          (([0, 0, 0], [1, 1, 1]), "a number or 4 numbers"),
+                          ({"Foo": (0, 1)}, "unknown joint"), ("pepper", "give 'default'"),
+                          ((1, 0), "lower > upper"), ({"RElbowRoll": ("a", 2)}, "must be a number"),
+                          ({"RElbowRoll": (np.nan, 2)}, "NaN")]:
+        with pytest.raises(ConfigError, match=match):
+            ReactivePolicy.from_run(run, FAST[0], limits=limits)
+    with pytest.raises(ConfigError, match="slower than the model"):
+        ReactivePolicy.from_run(run, FAST[0], input_rate=15)
+    with pytest.raises(ConfigError, match="initial_command='abcd'"):
+        ReactivePolicy.from_run(run, FAST[0], initial_command="abcd")
+    with pytest.raises(ConfigError, match="max_delta"):
+        ReactivePolicy.from_run(run, FAST[0], max_delta="0.1")
+    # a 29.97 Hz (NTSC) camera for the 30 Hz model: frame for frame, its own clock
+    ntsc = ReactivePolicy.from_run(run, FAST[0], input_rate=29.97)
+    assert not ntsc.convention.resampling and ntsc.convention.input_rate == 29.97
+    frames = arm_motion(40)
+    ref = ReactivePolicy.from_run(run, FAST[0]).run(frames)
+    got = [ntsc.step(f, stamp=t / 29.97) for t, f in enumerate(frames)]
+    np.testing.assert_array_equal(got[-1].window, ref[-1].window)

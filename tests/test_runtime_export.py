@@ -210,3 +210,21 @@ def test_export_of_other_activations_matches_the_numpy_step(tmp_path, act):
         out = ref(x, h)
         np.testing.assert_allclose(robot.reshape(-1), out[:20], atol=2e-5)
         np.testing.assert_allclose(h_new, out[-15:], atol=2e-5)
+
+
+def test_bad_export_limits_are_refused_before_writing(tmp_path, capsys):
+    """A NaN bound used to give an export whose command is NaN (and recorded as 'unbounded');
+    unknown joints or non-numbers gave a traceback from the CLI."""
+    from moveint.errors import ConfigError
+    from moveint.runtime.export import export_onnx
+
+    run = random_run(tmp_path)
+    with pytest.raises(ConfigError, match="NaN"):
+        export_onnx(run, tmp_path / "nan.onnx", limits={"RElbowRoll": (float("nan"), 2.0)})
+    assert not (tmp_path / "nan.onnx").exists()
+    for text, match in [('{"RElbowRoll": [NaN, 2]}', "NaN"), ('{"Foo": [0.1, 0.2]}', "unknown joint"),
+                        ('{"RElbowRoll": ["a", 2]}', "must be a number")]:
+        assert run_cli(["export", str(run), "--out", str(tmp_path / "x.onnx"), "--limits", text]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("moveint: error:") and match in err and "Traceback" not in err
+    assert not (tmp_path / "x.onnx").exists()

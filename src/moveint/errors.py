@@ -29,3 +29,11 @@ class CheckpointError(MoveintError, ValueError):
 
 class ConfigError(MoveintError, ValueError):
     """A setting does not fit the dataset or the method (e.g. a wiring only the paper's data has)."""
+
+
+class MoveintWarning(UserWarning):
+    """Base class of every warning moveint issues on purpose (filter them with this class)."""
+
+
+class UnpublishedDataWarning(MoveintWarning):
+    """A file at a registered dataset's path is not byte for byte the published one."""

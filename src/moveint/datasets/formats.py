@@ -17,7 +17,7 @@ from moveint.datasets.base import Trajectory
 from moveint.datasets.retarget import pepper_right_arm
 from moveint.datasets.transforms import resample, with_velocity
 from moveint.datasets.windowing import WINDOW
-from moveint.errors import DataError
+from moveint.errors import DataError, MoveintWarning
 
 # Upstream index ranges per action (PROTOCOL.md §1): trajectories are sorted by action. NuiSI
 # files carry one label per trajectory, which the reader uses; its ranges are kept as the
@@ -77,7 +77,8 @@ def _actions(ends: tuple[int, ...], n: int, where: str,
             warnings.warn(f"{where}: the file's labels of {int((own != ranged).sum())} of {n} "
                           "trajectories disagree with the published action order "
                           "(PROTOCOL.md §1), which is used. If the file was reordered or "
-                          "re-preprocessed, restore the upstream order.", stacklevel=3)
+                          "re-preprocessed, restore the upstream order.", MoveintWarning,
+                          stacklevel=3)
         return ranged
     if own is not None:
         return own

@@ -19,7 +19,7 @@ from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory
 from moveint.datasets.download import sha256_of
 from moveint.datasets.retarget import PEPPER_JOINTS
 from moveint.datasets.safe_npz import load_npz
-from moveint.errors import CheckpointError, DataError, DataNotFoundError
+from moveint.errors import CheckpointError, DataError, DataNotFoundError, UnpublishedDataWarning
 
 UPSTREAM = "https://raw.githubusercontent.com/souljaboy764/phd_utils/b6a72a3/data_preproc"
 SPLITS = ("train", "test")
@@ -206,10 +206,37 @@ def load_for_run(config: dict, split: str, data_dir: str | os.PathLike | None = 
         raise DataError(f"{run} was trained on your own demonstrations '{trained}' from "
                         f"{source}; that file is not there. Pass --dataset PATH.npz (the same "
                         "demonstrations file, moved).")
+    else:
+        data_dir = resolve_data_dir(config, data_dir)  # where the run found it, if still there
     ds = load(str(source), split, data_dir)
     if ds.name != trained:
         raise _other_dataset(run, trained, ds.name, source)
     return ds
+
+
+def resolve_data_dir(config: dict, data_dir: str | os.PathLike | None
+                     ) -> str | os.PathLike | None:
+    """``data_dir`` if given; else the data directory the run was trained from, when it still exists.
+
+    The run's ``config.json["data"]["file"]`` records the file it read; when the usual search
+    (``$MOVEINT_DATA_DIR``, the cache) does not find the dataset, its directory is used.
+    """
+    if data_dir is not None:
+        return data_dir
+    name = config.get("dataset")
+    try:
+        spec = get_spec(name)
+    except DataError:
+        return None
+    if spec.generated or find_file(name) is not None or spec.info.file is None:
+        return None
+    recorded = (config.get("data") or {}).get("file")
+    if recorded and Path(recorded).is_file():
+        rel = Path(spec.info.file)
+        path = Path(recorded)
+        if path.parts[-len(rel.parts):] == rel.parts:
+            return path.parents[len(rel.parts) - 1]
+    return None
 
 
 def _other_dataset(run: str | os.PathLike, trained: str, given: str,
@@ -370,7 +397,7 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
             f"sha256 {info_.sha256}: this is not the published data, so results on it are not "
             f"comparable with the paper's Table II. Fix: `moveint data download {name}` "
             "restores the published file (ignore this if you changed the data on purpose).",
-            UserWarning, stacklevel=3)
+            UnpublishedDataWarning, stacklevel=3)
 
 
 @functools.lru_cache(maxsize=4)

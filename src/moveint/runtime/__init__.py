@@ -13,7 +13,7 @@ from moveint.runtime.conventions import (
     rate_convention,
 )
 from moveint.runtime.plausibility import ConventionWarning
-from moveint.runtime.policy import BACKENDS, PolicyOptions, ReactivePolicy, StepResult
+from moveint.runtime.policy import BACKENDS, PolicyOptions, ReactivePolicy, StepResult, TimingWarning
 from moveint.runtime.skeleton import JOINTS as SKELETON_JOINTS
 from moveint.runtime.skeleton import BodyFrame
 
@@ -34,5 +34,5 @@ def import_checkpoint(*args, **kwargs):  # noqa: ANN002, ANN003, ANN201 - lazy: 
 
 __all__ = ["BACKENDS", "PEPPER_RIGHT_ARM_LIMITS", "SKELETON_JOINTS", "BodyFrame",
            "ConventionWarning", "ObservationError", "PolicyOptions", "RateConvention",
-           "ReactivePolicy", "StepResult",
+           "ReactivePolicy", "StepResult", "TimingWarning",
            "export_onnx", "import_checkpoint", "offline_resample_step", "rate_convention"]

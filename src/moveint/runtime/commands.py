@@ -6,7 +6,6 @@ Wired into ``moveint.cli.build_parser`` with ``add_commands(sub, data_dir)``.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from moveint.errors import CheckpointError, ConfigError
@@ -76,8 +75,7 @@ def _limits_arg(text: str) -> object:
     if not isinstance(value, dict) or not all(
             isinstance(v, list) and len(v) == 2 for v in value.values()):
         raise ConfigError(f"--limits {text!r}: expected an object {{joint: [lo, hi]}}")
-    return {k: (-math.inf if lo is None else float(lo), math.inf if hi is None else float(hi))
-            for k, (lo, hi) in value.items()}
+    return {k: tuple(v) for k, v in value.items()}  # numbers and null checked by parse_limits
 
 
 def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.ArgumentParser

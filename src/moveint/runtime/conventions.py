@@ -21,6 +21,7 @@ synthetic          30 Hz       30 Hz           as NuiSI
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
 
@@ -28,7 +29,7 @@ import numpy as np
 
 from moveint.datasets.base import DatasetInfo
 from moveint.datasets.retarget import PEPPER_JOINTS
-from moveint.errors import DataError
+from moveint.errors import ConfigError, DataError
 
 # Pepper's right-arm joint limits (rad), in the order of PEPPER_JOINTS (Aldebaran/SoftBank
 # Pepper joint table): RShoulderPitch, RShoulderRoll, RElbowYaw, RElbowRoll.
@@ -38,6 +39,10 @@ PEPPER_RIGHT_ARM_LIMITS: dict[str, tuple[float, float]] = {
     "RElbowYaw": (-2.0857, 2.0857),
     "RElbowRoll": (0.0087, 1.5620),
 }
+
+
+# input rates within 1 % of the model's are taken frame for frame (no resampling)
+SAME_RATE = 0.01
 
 
 class ObservationError(DataError):
@@ -113,8 +118,10 @@ def rate_convention(info: DatasetInfo, input_rate: float | None = None,
     model_rate = float(info.sample_rate)
     rate = model_rate if input_rate is None else float(input_rate)
     if not math.isfinite(rate) or rate <= 0:
-        raise ValueError(f"input_rate must be a positive frame rate in Hz, got {input_rate!r}")
-    if resample_step is None:
+        raise ConfigError(f"input_rate must be a positive frame rate in Hz, got {input_rate!r}")
+    if resample_step is None and abs(rate / model_rate - 1) <= SAME_RATE:
+        num = den = 1  # e.g. a 29.97 Hz (NTSC) camera for a 30 Hz model: one frame per frame
+    elif resample_step is None:
         frac = Fraction(rate / model_rate).limit_denominator(10_000)
         num, den = frac.numerator, frac.denominator
     elif isinstance(resample_step, tuple):
@@ -123,7 +130,7 @@ def rate_convention(info: DatasetInfo, input_rate: float | None = None,
         frac = Fraction(float(resample_step)).limit_denominator(1_000_000)
         num, den = frac.numerator, frac.denominator
     if den <= 0 or num < den:
-        raise ValueError(
+        raise ConfigError(
             f"{info.name}: input at {rate:g} Hz is slower than the model's {model_rate:g} Hz "
             f"(step {num}/{den} < 1); feed frames at {model_rate:g} Hz or faster (e.g. "
             f"{info.source_rate:g} Hz, the recording rate)")
@@ -158,25 +165,54 @@ def default_limits(info: DatasetInfo) -> tuple[np.ndarray, np.ndarray] | None:
 
 
 def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndarray] | None:
-    """``None`` / ``"default"`` / ``{joint: (lo, hi)}`` / ``(lo_array, hi_array)`` -> arrays."""
+    """``None`` / ``"default"`` / ``{joint: (lo, hi)}`` / ``(lo, hi)`` (numbers or one per joint)
+    -> (lo, hi) arrays; anything else, NaN or lo > hi raises ``ConfigError`` naming the fix.
+
+    -inf / inf (or None in a dict entry) leave a side unbounded.
+    """
     names = tuple(info.robot_layout)
+    form = (f"give 'default', None, {{joint: (lo, hi)}} with joints of {', '.join(names)}, or "
+            f"(lo, hi) with a number or {len(names)} numbers each (-inf / inf: unbounded)")
     if limits is None:
         return None
     if isinstance(limits, str):
         if limits != "default":
-            raise ValueError(f"limits={limits!r}: use 'default', None, a dict or (lo, hi)")
+            raise ConfigError(f"limits={limits!r}: {form}")
         return default_limits(info)
-    if isinstance(limits, dict):
-        unknown = sorted(set(limits) - set(names))
+    if isinstance(limits, Mapping):
+        unknown = sorted(set(limits) - set(names), key=str)
         if unknown:
-            raise ValueError(f"limits for unknown joints {unknown}; {info.name} commands "
-                             f"{', '.join(names)}")
-        lo = np.array([limits.get(n, (-np.inf, np.inf))[0] for n in names], dtype=np.float64)
-        hi = np.array([limits.get(n, (-np.inf, np.inf))[1] for n in names], dtype=np.float64)
+            raise ConfigError(f"limits for unknown joint(s) {unknown}: {info.name} commands "
+                              f"{', '.join(names)}")
+        pairs = []
+        for n in names:
+            pair = limits.get(n, (None, None))
+            if isinstance(pair, str) or not isinstance(pair, Sequence | np.ndarray) or len(pair) != 2:
+                raise ConfigError(f"limits[{n!r}] = {pair!r}: must be a pair (lo, hi)")
+            pairs.append([_bound(pair[0], -np.inf, f"limits[{n!r}][0]"),
+                          _bound(pair[1], np.inf, f"limits[{n!r}][1]")])
+        lo, hi = np.array(pairs, dtype=np.float64).T.copy()
     else:
-        lo_, hi_ = limits  # type: ignore[misc]
-        lo = np.broadcast_to(np.asarray(lo_, np.float64), (len(names),)).copy()
-        hi = np.broadcast_to(np.asarray(hi_, np.float64), (len(names),)).copy()
+        try:
+            lo_, hi_ = limits  # type: ignore[misc]
+            lo = np.broadcast_to(np.asarray(lo_, np.float64), (len(names),)).copy()
+            hi = np.broadcast_to(np.asarray(hi_, np.float64), (len(names),)).copy()
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"limits={limits!r}: {form}") from exc
+    if np.isnan(lo).any() or np.isnan(hi).any():
+        raise ConfigError(f"limits={limits!r} contain NaN; {form}")
     if np.any(lo > hi):
-        raise ValueError(f"joint limits with lower > upper: {lo} > {hi}")
+        bad = [n for n, a, b in zip(names, lo, hi, strict=True) if a > b]
+        raise ConfigError(f"limits={limits!r}: lower > upper for {bad}")
     return lo, hi
+
+
+def _bound(v: object, default: float, where: str) -> float:
+    if v is None:
+        return default
+    try:
+        if isinstance(v, str | bool):
+            raise TypeError
+        return float(v)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where} = {v!r}: must be a number (or None / inf for no bound)") from None

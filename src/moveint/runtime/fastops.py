@@ -47,6 +47,18 @@ def shift_in_py(win: np.ndarray, frame_dim: int, value: np.ndarray, prev: np.nda
             win[base + i] = value[i]
 
 
+def max_joint_step_py(pos: np.ndarray, last: np.ndarray) -> float:
+    """Largest Euclidean displacement of one joint (xyz triples) between two frames."""
+    best = 0.0
+    for j in range(pos.shape[0] // 3):
+        d = 0.0
+        for k in range(3):
+            e = pos[3 * j + k] - last[3 * j + k]
+            d += e * e
+        best = max(best, d)
+    return math.sqrt(best)
+
+
 def post_command_py(raw: np.ndarray, prev: np.ndarray, has_prev: bool, smoothing: float,
                     max_delta: np.ndarray, lo: np.ndarray, hi: np.ndarray, cmd: np.ndarray
                     ) -> int:
@@ -78,6 +90,10 @@ def post_command_py(raw: np.ndarray, prev: np.ndarray, has_prev: bool, smoothing
 
 def all_finite_np(a: np.ndarray) -> bool:
     return bool(np.isfinite(a).all())
+
+
+def max_joint_step_np(pos: np.ndarray, last: np.ndarray) -> float:
+    return float(np.sqrt(((pos - last).reshape(-1, 3) ** 2).sum(-1).max(initial=0.0)))
 
 
 def shift_in_np(win: np.ndarray, frame_dim: int, value: np.ndarray, prev: np.ndarray,
@@ -115,5 +131,7 @@ if numba is not None:
     all_finite = numba.njit(cache=True)(all_finite_py)
     shift_in = numba.njit(cache=True)(shift_in_py)
     post_command = numba.njit(cache=True)(post_command_py)
+    max_joint_step = numba.njit(cache=True)(max_joint_step_py)
 else:  # pragma: no cover - exercised only without numba
     all_finite, shift_in, post_command = all_finite_np, shift_in_np, post_command_np
+    max_joint_step = max_joint_step_np

@@ -61,6 +61,16 @@ class FeatureStream:
         """The current window (w * F,), frames in time order (a view: copy to keep)."""
         return self._win
 
+    @property
+    def last_position(self) -> np.ndarray | None:
+        """The last processed input frame's positions (n_pos,), None after a (re)start."""
+        return self._prev_pos
+
+    def interrupt(self) -> None:
+        """The time base is lost (e.g. the clock stepped back): the next frame restarts."""
+        if self._prev_pos is not None:
+            self.missing = self.max_gap + 1
+
     def miss(self) -> None:
         """An input slot passed without a usable frame."""
         if self._prev_pos is not None:

@@ -26,7 +26,7 @@ import moveint
 from moveint import activations as acts
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
-from moveint.errors import CheckpointError, MoveintError
+from moveint.errors import CheckpointError, MoveintError, MoveintWarning
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.runtime.export import file_sha256
 from moveint.training import checkpoint as ck
@@ -128,7 +128,7 @@ def _activation(state: dict[str, torch.Tensor], args: dict[str, Any], path: Path
     if "activation" not in args and not learned:
         warnings.warn(f"{path}: args has no 'activation'; assuming LeakyReLU, the original code's "
                       "default. If the model was trained with another one, predictions will be "
-                      "wrong: add args.activation to the file.", stacklevel=3)
+                      "wrong: add args.activation to the file.", MoveintWarning, stacklevel=3)
     name = str(args.get("activation", "LeakyReLU"))
     try:
         if learned:

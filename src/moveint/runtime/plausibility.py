@@ -21,6 +21,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from moveint.errors import MoveintWarning
+
 CHECK_FRAMES = 30  # observations at the start of an interaction the check averages
 Z_LIMIT = 4.0  # stds from the training mean that count as "another convention"
 FIT_LIMIT = 2.5  # a proposed fix must bring every coordinate within this (test partners: < 2)
@@ -29,7 +31,7 @@ STD_FLOOR = 0.03  # m: a coordinate that barely moved in training (a shoulder) s
 #                   different body by this much per std
 
 
-class ConventionWarning(UserWarning):
+class ConventionWarning(MoveintWarning):
     """Live observations look like another frame convention than the training data."""
 
 

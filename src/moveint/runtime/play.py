@@ -39,7 +39,7 @@ def recorded_frames(traj: Trajectory, info: DatasetInfo, feed: str = "auto"
     if not has_source:
         raise DataError(f"{info.name}: trajectory {traj.index} has no upstream recording at "
                         f"another rate to stream (it is {info.sample_rate:g} Hz already); use "
-                        "feed='model'")
+                        "feed='model' (`moveint play --feed model`)")
     raw = traj.raw
     assert raw is not None
     step = offline_resample_step(len(raw), info.sample_rate / info.source_rate)

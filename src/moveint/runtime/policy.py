@@ -28,7 +28,7 @@ import numpy as np
 
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
-from moveint.errors import CheckpointError, ConfigError
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning
 from moveint.runtime.conventions import (
     ObservationError,
     RateConvention,
@@ -36,7 +36,7 @@ from moveint.runtime.conventions import (
     position_layout,
     rate_convention,
 )
-from moveint.runtime.fastops import all_finite, post_command
+from moveint.runtime.fastops import all_finite, max_joint_step, post_command
 from moveint.runtime.features import FeatureStream
 from moveint.runtime.plausibility import (
     CHECK_FRAMES,
@@ -47,6 +47,13 @@ from moveint.runtime.plausibility import (
 from moveint.runtime.skeleton import BodyFrame, default_origin, skeleton_array
 
 BACKENDS = ("auto", "numba", "numpy", "torch", "onnx")
+CLOCK_GAIN = 0.05  # share of each stamp's offset from the nominal frame clock it follows (drift)
+RATE_FRAMES = 30  # stamped intervals per interaction whose median is compared with input_rate
+RATE_TOLERANCE = (0.9, 1.1)  # median interval / (1 / input_rate) outside this: TimingWarning
+
+
+class TimingWarning(MoveintWarning):
+    """Frame stamps do not fit ``input_rate`` (another rate, or not seconds)."""
 
 
 class StepFunction(Protocol):
@@ -127,6 +134,11 @@ class PolicyOptions:
     limits: Any = "default"  # "default" (Pepper table for Pepper), None, {joint: (lo, hi)}, (lo, hi)
     max_delta: float | Sequence[float] | None = None  # max command change per model step
     max_gap: int = 5  # missing input frames filled by interpolation; longer gaps restart
+    # m/s: a frame whose joint moved faster than this since the last good frame is a tracker
+    # glitch (sentinel, unit slip) and is held like a missing one; None: no check. The recorded
+    # NuiSI partners reach 20 m/s in tracker spikes the model was trained with, so the default
+    # only catches gross glitches.
+    max_speed: float | None = 50.0
     initial_command: Sequence[float] | None = None  # command before the first prediction
     body_frame: BodyFrame | None = None  # for step_skeleton (default: the dataset's convention)
     check_units: bool = True  # refuse a first frame farther than 10 m from the origin (mm?)
@@ -158,6 +170,8 @@ class PolicyOptions:
                               "(0 = off)")
         if self.max_delta is not None:
             try:
+                if isinstance(self.max_delta, str):
+                    raise TypeError
                 md = np.asarray(self.max_delta, dtype=np.float64)
             except (TypeError, ValueError):
                 md = np.full(1, np.nan)
@@ -166,6 +180,9 @@ class PolicyOptions:
                 raise ConfigError(f"max_delta={self.max_delta!r}: must be > 0 (a number or one "
                                   "per joint, command units per model step; inf = no limit for "
                                   "that joint), or None to switch the rate limit off")
+        if self.max_speed is not None and not _positive(self.max_speed):
+            raise ConfigError(f"max_speed={self.max_speed!r}: must be a finite speed > 0 m/s, or "
+                              "None to accept any jump between frames")
         if not _integer(self.max_gap) or self.max_gap < 0:
             raise ConfigError(f"max_gap={self.max_gap!r}: must be a whole number >= 0 of missing "
                               "input frames (0 restarts the window on every gap)")
@@ -236,9 +253,6 @@ class ReactivePolicy:
         self.n_pos, self.frame_dim = len(self.layout), len(self.robot_layout)
         self.convention: RateConvention = rate_convention(info, opts.input_rate, opts.resample_step)
         self.limits = parse_limits(opts.limits, info)
-        if self.limits is not None and np.isnan(np.concatenate(self.limits)).any():
-            raise ConfigError(f"limits={opts.limits!r} contain NaN; give numbers (lo, hi) per "
-                              "joint (-inf / inf for no bound)")
         self.max_delta = (None if opts.max_delta is None else
                           self._vector(opts.max_delta, "max_delta", scalar_ok=True))
         self.initial_command = (None if opts.initial_command is None else
@@ -246,9 +260,20 @@ class ReactivePolicy:
         if self.initial_command is not None and not np.isfinite(self.initial_command).all():
             raise ConfigError(f"initial_command={opts.initial_command!r}: must be finite (it is "
                               "sent before the first prediction)")
+        self._initial_clamped = False
+        if self.initial_command is not None and self.limits is not None:
+            # the limits hold for every command sent, this one included
+            inside = np.clip(self.initial_command, *self.limits)
+            self._initial_clamped = bool((inside != self.initial_command).any())
+            self.initial_command = inside
         self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
                            else BodyFrame(origin=default_origin(info.name)))  # own copy: state
         self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
+        # the largest joint displacement of one input frame that is not a glitch
+        self._max_jump = (math.inf if opts.max_speed is None else
+                          opts.max_speed / self.convention.input_rate)
+        self._anchor: np.ndarray | None = None  # the rate limit's start: the last command sent
+        self.timing_note: str | None = None  # set when the stamps do not fit input_rate
         self._h0 = np.zeros(model.hidden_size)
         self._h0.flags.writeable = False
         d, self.num_components = info.target_dim, int(model_cfg["num_components"])
@@ -294,8 +319,21 @@ class ReactivePolicy:
                    cfg.get("observation_stats"))
 
     # -- state ---------------------------------------------------------------------------------
-    def reset(self) -> None:
-        """Start a new interaction: empty window, zero GRU state, start detection re-armed."""
+    def reset(self, command: Sequence[float] | None = None) -> None:
+        """Start a new interaction: empty window, zero GRU state, start detection re-armed.
+
+        ``command``: the robot's current command (e.g. its joint angles now). With ``max_delta``
+        or ``smoothing`` the new interaction's first command moves from it; default: the last
+        command sent (``initial_command`` before any). Commands returned before the first
+        prediction stay ``initial_command`` (or None).
+        """
+        if command is not None:
+            c = self._vector(command, "reset(command=...)")
+            if not np.isfinite(c).all():
+                raise ConfigError(f"reset(command={command!r}): must be finite")
+            self._anchor = self._readonly(c if self.limits is None else np.clip(c, *self.limits))
+        elif getattr(self, "_cmd", None) is not None:
+            self._anchor = self._cmd
         self._stream.reset()
         self.body_frame.reset()
         self._h = self._h0
@@ -310,6 +348,10 @@ class ReactivePolicy:
         self._last: np.ndarray | None = None  # the latest model output (read-only)
         self._held_reason = ""
         self._stamp: float | None = None  # the previous frame's capture time (step(stamp=))
+        self._clock: float | None = None  # nominal capture time of the previous frame's slot
+        self._received: float | None = None  # the previous stamp given (also of a dropped frame)
+        self._intervals: list[float] | None = []  # stamped intervals for the rate check
+        self.timing_note = None
         self.convention_note = None
         check = self.options.check_convention and self.observation_stats is not None
         self._seen: list[np.ndarray] | None = [] if check else None  # frames for the check
@@ -382,7 +424,13 @@ class ReactivePolicy:
         return self._ingest(arr[:3].ravel() * self.body_frame.scale, arr, self.body_frame)
 
     def _catch_up(self, stamp: float | None) -> None:
-        """Count the frames missed since the previous stamp (see ``step``) as missing."""
+        """Count the frames missed since the previous stamp (see ``step``) as missing.
+
+        Gaps are counted against a nominal clock that advances one period per frame and follows
+        the stamps by ``CLOCK_GAIN`` (a clock slightly off ``input_rate`` stays in step), not
+        against the previous stamp: a late frame followed by an early one is two frames, so
+        capture jitter up to almost half a period changes nothing.
+        """
         if stamp is None:
             if self._stamp is not None:
                 raise ObservationError("stamp=None after stamped frames; give every frame its "
@@ -394,19 +442,63 @@ class ReactivePolicy:
             t = math.nan
         if not math.isfinite(t):
             raise ObservationError(f"stamp={stamp!r}: must be a finite time in seconds")
-        if self._stamp is not None:
-            if t <= self._stamp:
-                raise ObservationError(f"stamp {t!r} s is not after the previous frame's "
-                                       f"{self._stamp!r} s; stamps must increase (reset() "
-                                       "starts a new interaction)")
-            missed = round((t - self._stamp) * self.convention.input_rate) - 1
-            # past max_gap + 1 missed frames the window restarts anyway: no need to loop on
-            counted = min(missed, self.options.max_gap + 1)
-            for _ in range(counted):
-                self._frame += 1
-                self._missing("dropped (stamp)")
-            self._frame += max(0, missed - counted)
+        rate, gap = self.convention.input_rate, self.options.max_gap
+        if self._clock is None:
+            self._clock = self._stamp = self._received = t
+            return
+        self._check_rate(t - self._received)  # type: ignore[operator]
+        self._received = t
+        slots = round((t - self._clock) * rate)  # frame periods since the previous frame's slot
+        if slots <= 0 and t > self._clock - (gap + 1) / rate:
+            raise ObservationError(
+                f"stamp {t!r} s is {1e3 * (t - self._stamp):.1f} ms after the previous "  # type: ignore[operator]
+                f"frame's {self._stamp!r} s, within half a frame period ({1e3 / rate:.1f} ms at "
+                f"input_rate {rate:g} Hz) of its slot or before it: a repeated or out-of-order "
+                "frame, or frames faster than input_rate. It was dropped (not counted as a "
+                "missing frame: its slot is taken)")
+        if slots <= 0:  # the clock stepped back by more than max_gap frames: a new time base
+            warnings.warn(f"{self.info.name}: stamp {t!r} s is {self._stamp - t:.4g} s before the "  # type: ignore[operator]
+                          f"previous frame's {self._stamp!r} s: the clock stepped back, so the "
+                          "window restarts on this frame (reset() at the start of every "
+                          "interaction avoids this)", TimingWarning, stacklevel=3)
+            self._stream.interrupt()
+            self._clock = self._stamp = t
+            return
+        missed = slots - 1
+        # past max_gap + 1 missed frames the window restarts anyway: no need to loop on
+        counted = min(missed, gap + 1)
+        for _ in range(counted):
+            self._frame += 1
+            self._missing("dropped (stamp)")
+        self._frame += max(0, missed - counted)
+        if missed > gap:
+            self._clock = t  # the window restarts: a new time base
+        else:
+            self._clock += slots / rate
+            self._clock += CLOCK_GAIN * (t - self._clock)
         self._stamp = t
+
+    def _check_rate(self, interval: float) -> None:
+        """Once per interaction: warn when the median of its first stamped intervals does not
+        fit ``input_rate`` (another rate, or stamps in milliseconds / nanoseconds)."""
+        seen = self._intervals
+        if seen is None:
+            return
+        seen.append(interval)
+        if len(seen) < RATE_FRAMES:
+            return
+        self._intervals = None
+        median, rate = float(np.median(seen)), self.convention.input_rate
+        if RATE_TOLERANCE[0] <= median * rate <= RATE_TOLERANCE[1]:
+            return
+        fix = (" Stamps must be seconds: divide milliseconds by 1e3, microseconds by 1e6, "
+               "nanoseconds by 1e9." if median * rate > 100 else
+               f" If the frames do come at {1 / median:.4g} Hz, pass input_rate={1 / median:.4g}.")
+        self.timing_note = (
+            f"{self.info.name}: frames are stamped {median:.4g} s apart (median of the first "
+            f"{RATE_FRAMES}), but input_rate is {rate:g} Hz ({1 / rate:.4g} s): gaps and "
+            f"velocities are counted at the wrong rate.{fix}")
+        warnings.warn(self.timing_note, TimingWarning, stacklevel=4)  # the step() caller
 
     def _reject(self, msg: str) -> ObservationError:
         """Count the rejected frame as missing (its time slot stays) and return the error."""
@@ -421,7 +513,13 @@ class ReactivePolicy:
 
     def _vector(self, v: float | Sequence[float], what: str, scalar_ok: bool = False
                 ) -> np.ndarray:
-        a = np.asarray(v, dtype=np.float64).reshape(-1)
+        try:
+            if isinstance(v, str):
+                raise TypeError
+            a = np.asarray(v, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{what}={v!r}: must be numbers, {self.frame_dim} in the order "
+                              f"{', '.join(self.robot_layout)}") from None
         if scalar_ok and a.size == 1:
             return np.full(self.frame_dim, a[0])
         if a.size != self.frame_dim:
@@ -465,6 +563,11 @@ class ReactivePolicy:
                                        "Nothing was fed to the model; the next frame is checked "
                                        "again")
             self._fresh = False  # only a frame that passed the check starts the stream
+        last, slots = self._stream.last_position, self._stream.missing + 1
+        # a tracker glitch (sentinel value, unit slip) is held like a missing frame
+        if (last is not None and slots <= self.options.max_gap + 1
+                and max_joint_step(pos, last) > self._max_jump * slots):
+            return self._missing("jump")
         if self._seen is not None:
             self._check_convention(pos)
         self._held_reason = ""
@@ -512,7 +615,7 @@ class ReactivePolicy:
 
     def _command(self, raw: np.ndarray) -> tuple[bool, bool]:
         """Post-process the raw command into ``self._cmd``: smoothing, rate limit, clamping."""
-        prev = self._cmd
+        prev = self._cmd if self._cmd is not None else self._anchor
         if not self._post:
             self._cmd = raw  # read-only view of the model output
             return False, False
@@ -530,6 +633,8 @@ class ReactivePolicy:
     def _result(self, status: str, held: bool = False, updated: bool = False,
                 clamped: bool = False, rate_limited: bool = False, reason: str = "",
                 filled: int = 0, restarted: bool = False) -> StepResult:
+        if self._last is None and self._initial_clamped:
+            clamped = True  # the initial command it carries was clamped to the limits
         return StepResult(self._cmd, status, self._started,
                           self._started and self._stream.model_frames < self.window, held,
                           updated, self._frame, self._steps, filled, restarted, clamped,

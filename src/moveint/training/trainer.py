@@ -25,7 +25,7 @@ import torch
 import moveint
 from moveint import activations as acts
 from moveint.datasets import InteractionDataset, data_record, load, split_validation
-from moveint.errors import CheckpointError, ConfigError
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning
 from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
@@ -128,7 +128,8 @@ def matching_weights(net: MoVEInt, source: Path) -> dict[str, torch.Tensor]:
               and not same(k)]
     if differ:
         warnings.warn(f"{source}: its weights were trained with {'; '.join(differ)} (this model); "
-                      "they are copied anyway, but start from a different function", stacklevel=2)
+                      "they are copied anyway, but start from a different function", MoveintWarning,
+                      stacklevel=2)
     weights = ck.load_weights(source / ck.BEST)
     own = net.state_dict()
     taken = [k for k, v in weights.items() if k in own and own[k].shape == v.shape]

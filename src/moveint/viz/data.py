@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load_for_run, registry
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load_for_run
 from moveint.errors import CheckpointError, DataError
 from moveint.training.methods import Predictor, load_predictor
 
@@ -69,37 +68,12 @@ def _as_predictor(run: str | os.PathLike | Predictor) -> tuple[Predictor, str]:
     return run, "<predictor>"
 
 
-def resolve_data_dir(config: dict[str, Any], data_dir: str | os.PathLike | None
-                     ) -> str | os.PathLike | None:
-    """``data_dir`` if given; else the data directory the run was trained from, when it still exists.
-
-    The run's ``config.json["data"]["file"]`` records the file it read; when the usual search
-    (``$MOVEINT_DATA_DIR``, the cache) does not find the dataset, its directory is used.
-    """
-    if data_dir is not None:
-        return data_dir
-    name = config.get("dataset")
-    try:
-        spec = registry.get_spec(name)
-    except DataError:
-        return None
-    if spec.generated or registry.find_file(name) is not None or spec.info.file is None:
-        return None
-    recorded = (config.get("data") or {}).get("file")
-    if recorded and Path(recorded).is_file():
-        rel = Path(spec.info.file)
-        path = Path(recorded)
-        if path.parts[-len(rel.parts):] == rel.parts:
-            return path.parents[len(rel.parts) - 1]
-    return None
-
-
 def load_split(config: dict[str, Any], split: str, data_dir: str | os.PathLike | None
                ) -> InteractionDataset:
     """The ``split`` of the dataset a run was trained on."""
     if "dataset" not in config:
         raise CheckpointError("the run's config names no dataset")
-    return load_for_run(config, split, resolve_data_dir(config, data_dir))
+    return load_for_run(config, split, data_dir)
 
 
 def _check(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

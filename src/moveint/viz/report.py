@@ -20,14 +20,14 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 import moveint
-from moveint.datasets import InteractionDataset
+from moveint.datasets import InteractionDataset, registry
 from moveint.errors import MoveintError
 from moveint.evaluation.evaluate import EvalResult, score
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, summarise
 from moveint.training import checkpoint as ck
 from moveint.training.methods import load_predictor
-from moveint.viz.data import from_prediction, load_split, resolve_data_dir
+from moveint.viz.data import from_prediction, load_split
 from moveint.viz.figures import figure_for, plot_training_curves
 
 REPORT_DPI = 80
@@ -83,7 +83,7 @@ def analyse_run(run: str | os.PathLike, split: str = "test",
     run = Path(run)
     predictor = load_predictor(run)
     cfg = predictor.config
-    key = (cfg.get("dataset"), split, str(resolve_data_dir(cfg, data_dir)))
+    key = (cfg.get("dataset"), split, str(registry.resolve_data_dir(cfg, data_dir)))
     cache = _cache if _cache is not None else {}
     if key not in cache:
         cache[key] = load_split(cfg, split, data_dir)
