@@ -87,3 +87,15 @@ def test_parallel_cross_validation_gives_the_serial_results(tmp_path):
     parallel = cross_validate("synthetic", tmp_path / "parallel", jobs=2, **kw)
     assert [(r.fold, r.seed) for r in parallel] == [(1, 0), (1, 1)]
     assert [r.mean for r in parallel] == [r.mean for r in serial]
+
+
+def test_folds_that_cannot_score_every_action_are_refused_before_training(tmp_path):
+    """2 training trajectories per action: a 25 % hold-out scored nothing and printed 'mean nan'."""
+    from test_demos import _save
+
+    from moveint.errors import ConfigError
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))
+    with pytest.raises(ConfigError, match=r"fold 1 holds out no trajectory of \['wave', 'push'\]"):
+        cross_validate(path, tmp_path / "cv", config=TrainConfig(epochs=1))
+    assert not (tmp_path / "cv").exists()

@@ -10,7 +10,7 @@ import pytest
 import moveint.datasets as mds
 from moveint.cli import main
 from moveint.datasets.csv_demos import csv_to_demos, read_csv
-from moveint.errors import DataError
+from moveint.errors import DataError, MoveintWarning
 
 JOINTS = ["shoulder", "elbow", "wrist"]
 ROBOT = ["j1", "j2", "j3", "j4"]
@@ -69,7 +69,9 @@ def test_cli_from_csv_then_train(tmp_path, capsys):
     np.testing.assert_array_equal(traj.human[:, :9], human)
     np.testing.assert_allclose(traj.human[1:, 9:], np.diff(human, axis=0), atol=1e-15)
     np.testing.assert_array_equal(traj.robot, robot)
-    assert main(["train", "--dataset", str(out), "--out", str(tmp_path / "run"), "--epochs", "1"]) == 0
+    with pytest.warns(MoveintWarning, match=r"holds out none of \['point'\]: the checkpoint is "
+                                            "selected on the other actions only"):
+        assert main(["train", "--dataset", str(out), "--out", str(tmp_path / "run"), "--epochs", "1"]) == 0
     assert "lab" in capsys.readouterr().out
 
 

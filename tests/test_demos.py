@@ -11,7 +11,7 @@ import pytest
 
 from moveint.datasets import info_for_run, load, save_demos
 from moveint.datasets.transforms import with_velocity
-from moveint.errors import CheckpointError, DataError
+from moveint.errors import CheckpointError, DataChangedWarning, DataError
 from moveint.evaluation.evaluate import evaluate
 from moveint.runtime import ReactivePolicy
 from moveint.training import TrainConfig, train
@@ -147,8 +147,8 @@ def test_a_relative_path_is_stored_absolute(tmp_path, monkeypatch):
     (tmp_path / "work").mkdir()
     _save(tmp_path / "work" / "d.npz", n_train=4)
     monkeypatch.chdir(tmp_path / "work")
-    run = train("d.npz", tmp_path / "run", config=TrainConfig(epochs=1), progress=False,
-                tensorboard=False)
+    run = train("d.npz", tmp_path / "run", config=TrainConfig(epochs=1, val_fraction=0.0),
+                progress=False, tensorboard=False)
     assert ck.load_json(run / ck.CONFIG)["data"]["file"] == str(tmp_path / "work" / "d.npz")
     monkeypatch.chdir(tmp_path)
     assert len(evaluate(run, save=False).scores) == 2
@@ -286,3 +286,51 @@ def test_sample_rate_must_be_a_finite_positive_number(tmp_path, rate):
             [_demo(0, np.random.default_rng(1))], action_names=["wave"], human_joints=JOINTS,
             robot_joints=ROBOT, sample_rate=rate)
     assert not (tmp_path / "d.npz").exists()
+
+
+def test_a_run_is_not_scored_or_continued_on_changed_demonstrations(tmp_path):
+    """The helper-review case: the same dataset name with the action names reversed (scores
+    printed under the wrong action), or the file overwritten in place (old weights silently
+    continued on new data / old scores re-used for the new file)."""
+    path = _save(tmp_path / "d.npz")
+    run = train(str(path), tmp_path / "run", config=TrainConfig(epochs=2), progress=False,
+                tensorboard=False)
+    renamed = save_demos(tmp_path / "r.npz", "my-demos", *_pair(), action_names=["push", "wave"],
+                         human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    with pytest.raises(CheckpointError, match=r"action_names \('wave', 'push'\) \(run\) vs "
+                                              r"\('push', 'wave'\) \(file\)"):
+        evaluate(run, dataset=str(renamed))
+    _save(path, seed=5)  # the same description, other recordings, written over the file
+    with pytest.warns(DataChangedWarning, match="it changed since"):
+        evaluate(run, save=False)
+    with pytest.raises(CheckpointError, match="the file was changed or replaced since"):
+        train(str(path), run, config=TrainConfig(epochs=3), resume=True, progress=False,
+              tensorboard=False)
+    # the one check every method's resume / re-use goes through (MILD, Bütepage, HMM-GMR too)
+    with pytest.raises(CheckpointError, match="holds a 'moveint' run on 'my-demos', not mild"):
+        ck.existing_run(run, "mild", load(str(path)).info, resume=True)
+
+
+def _pair():
+    rng = np.random.default_rng(0)
+    return [_demo(i % 2, rng) for i in range(6)], [_demo(i % 2, rng) for i in range(2)]
+
+
+def test_millimetres_are_converted_or_refused_and_names_cannot_escape(tmp_path):
+    """mm used to be only a label: a model trained on 1000x positions learned nothing (24-28 rad^2,
+    as predicting zero) and the runtime then refused its inputs."""
+    train_demos, test_demos = _pair()
+    in_mm = [(h * 1000, r, a) for h, r, a in train_demos]
+    kw = dict(action_names=["wave", "push"], human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    with pytest.raises(DataError, match=r"millimetres or centimetres\? Pass human_units='mm'"):
+        save_demos(tmp_path / "a.npz", "mm-demos", in_mm, test_demos, **kw)
+    test_mm = [(h * 1000, r, a) for h, r, a in test_demos]
+    path = save_demos(tmp_path / "a.npz", "mm-demos", in_mm, test_mm, human_units="mm", **kw)
+    ds = load(str(path))
+    np.testing.assert_allclose(ds[0].human[:, :9], train_demos[0][0], rtol=1e-12)
+    assert ds.info.human_units.startswith("m ")
+    with pytest.raises(DataError, match="human_units='inch'"):
+        save_demos(tmp_path / "b.npz", "x", train_demos, test_demos, human_units="inch", **kw)
+    for bad in ("../escape", "a/b", ".hidden"):
+        with pytest.raises(DataError, match="cannot name a folder"):
+            save_demos(tmp_path / "c.npz", bad, train_demos, test_demos, **kw)

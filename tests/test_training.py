@@ -12,7 +12,7 @@ import torch
 
 import moveint.datasets as mds
 from moveint.cli import main
-from moveint.errors import CheckpointError, ConfigError
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning
 from moveint.evaluation.evaluate import evaluate, load_model, score
 from moveint.training import TrainConfig, train, trainer
 from moveint.training import checkpoint as ck
@@ -260,5 +260,21 @@ def test_patience_without_a_validation_trajectory_is_refused(tmp_path):
                            r"\[2, 2\]\), so patience / refit have nothing to select on"):
             train(path, tmp_path / "r", config=cfg, progress=False, tensorboard=False)
         assert not (tmp_path / "r").exists()
-    train(path, tmp_path / "r", config=TrainConfig(epochs=1), progress=False, tensorboard=False)
+    with pytest.warns(MoveintWarning, match="holds out no trajectory at all: no model selection, "
+                                            "the last epoch is kept"):
+        train(path, tmp_path / "r", config=TrainConfig(epochs=1), progress=False, tensorboard=False)
     assert ck.load_json(tmp_path / "r" / ck.CONFIG)["splits"]["val"] == []
+
+
+def test_a_diverging_loss_stops_training_and_keeps_the_last_finite_epoch(tmp_path):
+    from test_demos import _save
+
+    from moveint.datasets import load
+    from moveint.errors import TrainingDivergedError
+
+    ds = load(str(_save(tmp_path / "d.npz")), "train")
+    for t in ds:
+        t.human[...] *= 1e36  # float32 overflows: the loss is inf from the first step
+    with pytest.raises(TrainingDivergedError, match="loss of epoch 0 is not finite.*keeps epoch -1"):
+        train(ds, tmp_path / "r", config=TrainConfig(epochs=2), progress=False, tensorboard=False)
+    assert not (tmp_path / "r" / ck.LAST).exists()  # nothing non-finite was written

@@ -24,7 +24,7 @@ from PIL import Image
 from moveint import viz
 from moveint.datasets import registry
 from moveint.datasets.safe_npz import load_npz
-from moveint.errors import DataError, UnpublishedDataWarning
+from moveint.errors import DataChangedWarning, DataError, MoveintWarning, UnpublishedDataWarning
 from moveint.evaluation.evaluate import evaluate, format_table
 from moveint.training import TrainConfig, train
 from moveint.training.methods import load_predictor
@@ -328,10 +328,11 @@ def test_report_paper_columns_only_on_the_published_test_split(pepper_run, data_
     kept[:] = list(arrays["test_data"][:-1])
     arrays.update(test_data=kept, test_labels=arrays["test_labels"][:-1])
     np.savez_compressed(sub / "nuisi" / "traj_data.npz", **arrays)
-    with pytest.warns(UnpublishedDataWarning, match="not the published data"):
+    with pytest.warns(MoveintWarning) as caught:  # not the published file, nor the run's
         table = format_table(evaluate(pepper_run, "test", sub, save=False))
+    assert {type(w.message) for w in caught} == {UnpublishedDataWarning, DataChangedWarning}
     assert paper not in table and "parachute 1" in table and "not the published data" in table
-    with pytest.warns(UnpublishedDataWarning, match="not the published data"):
+    with pytest.warns(MoveintWarning, match="not the published data|it changed since"):
         page = html.unescape(viz.write_report([pepper_run], tmp_path / "sub.html", data_dir=sub,
                                               figures=False).read_text())
     assert paper not in page and "not the published data" in page

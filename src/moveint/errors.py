@@ -27,6 +27,10 @@ class CheckpointError(MoveintError, ValueError):
     """A checkpoint or run directory is missing, malformed, or belongs to another dataset."""
 
 
+class TrainingDivergedError(MoveintError, FloatingPointError):
+    """A training loss became NaN or infinite; the run keeps its last finite epoch."""
+
+
 class ConfigError(MoveintError, ValueError):
     """A setting does not fit the dataset or the method (e.g. a wiring only the paper's data has)."""
 
@@ -37,3 +41,7 @@ class MoveintWarning(UserWarning):
 
 class UnpublishedDataWarning(MoveintWarning):
     """A file at a registered dataset's path is not byte for byte the published one."""
+
+
+class DataChangedWarning(MoveintWarning):
+    """The data file read is not byte for byte the one a run was trained on."""

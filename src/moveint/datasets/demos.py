@@ -89,6 +89,11 @@ def _check_meta(meta: dict, where: str) -> None:
                         "file with moveint.datasets.save_demos)")
     if not str(meta.get("name", "")).strip():
         raise DataError(f"{where}: the dataset needs a name")
+    if any(c in meta["name"] for c in "/\\:") or meta["name"].startswith(".") or \
+            any(ord(c) < 32 for c in meta["name"]):
+        raise DataError(f"{where}: name {meta['name']!r} cannot name a folder (it names the run "
+                        "directories of reproduce / compare): no '/', '\\', ':', control "
+                        "characters or leading '.'")
     if meta["name"] in names():
         raise DataError(f"{where}: name '{meta['name']}' is a registered dataset; give your "
                         "demonstrations their own name")
@@ -115,6 +120,11 @@ def _check_meta(meta: dict, where: str) -> None:
                         f"{meta.get('sample_rate')}")
 
 
+# human position units save_demos converts to metres
+HUMAN_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+MAX_POSITION = 10.0  # m: farther from the origin is another unit (the runtime's check_units)
+
+
 def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: Sequence[Demo], *,
                action_names: Sequence[str], human_joints: Sequence[str],
                robot_joints: Sequence[str], sample_rate: float, robot_kind: str = "joints",
@@ -125,7 +135,9 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
     Each demo is ``(human, robot, action)``: ``human`` (T, 3 len(human_joints)) the tracked x, y, z
     of each human joint in order; ``robot`` (T, len(robot_joints)) angles, or for
     ``robot_kind="cartesian"`` (T, 3 len(robot_joints)) points; ``action`` a name or an id.
-    Both agents are sampled together at ``sample_rate``. ``robot_units`` defaults to "rad" for
+    Both agents are sampled together at ``sample_rate``. ``human_units`` "mm" or "cm" are
+    converted to metres (what the model and the runtime take); positions farther than 10 m
+    from the origin are refused as another unit. ``robot_units`` defaults to "rad" for
     joints and "m" for cartesian robots. Every demo is checked here (numeric,
     finite, the declared columns, equal lengths, at least two windows), so a bad recording is
     reported when it is saved, not in the middle of training. The test split is what
@@ -139,12 +151,19 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
         raise DataError(f"{path}: is a directory; give a file name ending in .npz")
     if robot_units is None:
         robot_units = "m" if robot_kind == "cartesian" else "rad"
+    if human_units not in HUMAN_SCALE:
+        raise DataError(f"{path}: human_units={human_units!r}; the human joints' positions must "
+                        f"be one of {', '.join(HUMAN_SCALE)} (stored in metres, which the model "
+                        "and the runtime take)")
+    scale, given = HUMAN_SCALE[human_units], human_units
+    human_units = "m"
     meta = {"format": FORMAT, "name": name, "description": description,
             "action_names": _names(action_names), "human_joints": _names(human_joints),
             "robot_joints": _names(robot_joints), "robot_kind": robot_kind,
             "sample_rate": float(sample_rate), "human_units": human_units,
             "robot_units": robot_units,
-            "window": int(window) if isinstance(window, numbers.Integral) else window}
+            "window": int(window) if isinstance(window, numbers.Integral) else window,
+            **({"human_units_given": given} if given != "m" else {})}
     _check_meta(meta, str(path))
     n_h, n_r = _raw_columns(meta)
     arrays: dict[str, np.ndarray] = {"__meta__": np.array(json.dumps(meta))}
@@ -163,6 +182,12 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
                                 f"{type(demo).__name__} of length {len(demo)}")
             human, robot, action = demo
             h, r = _check_pair(human, robot, n_h, n_r, window, where)
+            h = h * scale if scale != 1.0 else h
+            if np.abs(h).max() > MAX_POSITION:
+                raise DataError(f"{where}: a human position is {np.abs(h).max():.4g} m from the "
+                                f"origin (more than {MAX_POSITION:g} m), read as {given}: are the "
+                                "positions millimetres or centimetres? Pass human_units='mm' / "
+                                "'cm' (--human-units) to convert them to metres")
             actions.append(_action_id(action, meta["action_names"], where))
             arrays[f"{split}/{i}/human"], arrays[f"{split}/{i}/robot"] = h, r
         arrays[f"{split}/actions"] = np.asarray(actions, dtype=np.int64)

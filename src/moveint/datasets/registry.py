@@ -19,7 +19,13 @@ from moveint.datasets.base import DatasetInfo, InteractionDataset, Trajectory
 from moveint.datasets.download import sha256_of
 from moveint.datasets.retarget import PEPPER_JOINTS
 from moveint.datasets.safe_npz import load_npz
-from moveint.errors import CheckpointError, DataError, DataNotFoundError, UnpublishedDataWarning
+from moveint.errors import (
+    CheckpointError,
+    DataChangedWarning,
+    DataError,
+    DataNotFoundError,
+    UnpublishedDataWarning,
+)
 
 UPSTREAM = "https://raw.githubusercontent.com/souljaboy764/phd_utils/b6a72a3/data_preproc"
 SPLITS = ("train", "test")
@@ -202,16 +208,44 @@ def load_for_run(config: dict, split: str, data_dir: str | os.PathLike | None = 
     if not demos.is_demos_path(source):
         if source != trained:  # refuse before reading any file
             raise _other_dataset(run, trained, source)
+        data_dir = resolve_data_dir(config, data_dir)  # where the run found it, if still there
     elif not Path(source).is_file():
         raise DataError(f"{run} was trained on your own demonstrations '{trained}' from "
                         f"{source}; that file is not there. Pass --dataset PATH.npz (the same "
                         "demonstrations file, moved).")
-    else:
-        data_dir = resolve_data_dir(config, data_dir)  # where the run found it, if still there
     ds = load(str(source), split, data_dir)
     if ds.name != trained:
         raise _other_dataset(run, trained, ds.name, source)
+    _check_same_data(config, ds.info, run)
     return ds
+
+
+# what a run's predictions and scores depend on, besides the file's bytes
+_DATA_FIELDS = ("action_names", "sample_rate", "source_rate", "window", "human_layout",
+                "robot_layout", "human_units", "robot_units", "error_groups", "error_coords",
+                "error_scale", "velocity_before_resampling")
+
+
+def _check_same_data(config: dict, info_: DatasetInfo, run: str | os.PathLike) -> None:
+    """Refuse own demonstrations whose description differs from the run's (scores would be
+    printed under other action names, or the model fed other units); warn when only the file's
+    bytes differ (e.g. trajectories added or re-recorded)."""
+    data = config.get("data") or {}
+    if data.get("info") is not None:
+        was = demos.info_from_dict(data["info"])
+        diff = [f"{f} {getattr(was, f)!r} (run) vs {getattr(info_, f)!r} (file)"
+                for f in _DATA_FIELDS if getattr(was, f) != getattr(info_, f)]
+        if diff:
+            raise CheckpointError(
+                f"{run} was trained on '{was.name}' data described differently from "
+                f"{info_.file}: {'; '.join(diff)}. Its scores would be wrong or mislabelled; "
+                "pass the demonstrations file the run was trained on (--dataset PATH.npz).")
+    was_sha, now = data.get("sha256"), info_.sha256
+    if was_sha and now and was_sha != now:
+        warnings.warn(f"{run} was trained on {data.get('file')} with sha256 {was_sha[:12]}…; the "
+                      f"file read now ({info_.file}) has sha256 {now[:12]}…: it changed since, so "
+                      "these results are for other data than the run was trained on.",
+                      DataChangedWarning, stacklevel=3)
 
 
 def resolve_data_dir(config: dict, data_dir: str | os.PathLike | None

@@ -40,7 +40,7 @@ import torch
 import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
 from moveint.datasets.windowing import num_windows
-from moveint.errors import CheckpointError, ConfigError
+from moveint.errors import CheckpointError, ConfigError, TrainingDivergedError
 from moveint.evaluation.measure import selection_error
 from moveint.models.blocks import reparameterize
 from moveint.models.buetepage import (
@@ -429,14 +429,8 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
                 data_dir: str | os.PathLike | None, resume: bool, progress: bool,
                 hhi_run: str | os.PathLike | None) -> Path:
     info = ds.info
-    if (run / ck.CONFIG).exists():
-        if not resume:
-            raise CheckpointError(f"{run} already holds a run; pass resume=True to continue it, "
-                                  "or choose a new directory")
-        saved = ck.load_json(run / ck.CONFIG)
-        if saved.get("method") != METHOD or saved.get("dataset") != ds.name:
-            raise CheckpointError(f"{run} holds a '{saved.get('method')}' run on "
-                                  f"'{saved.get('dataset')}', not {METHOD} on '{ds.name}'")
+    saved = ck.existing_run(run, METHOD, info, resume)
+    if saved is not None:
         _check_same(saved["train"], tc.to_dict(), run)
         saved_sc = scenario_for(info, saved["train"].get("human_side", "auto"))
         if saved_sc != sc:  # compared resolved ("auto" = the dataset's default)
@@ -670,7 +664,9 @@ def _train_stage(model: Buetepage, name: str, index: int, sc: Scenario,
             row: dict[str, Any] = {"stage": name, "epoch": epoch,
                                    **{k: v / len(batch_list) for k, v in sums.items()}}
             if not all(math.isfinite(v) for v in sums.values()):
-                raise FloatingPointError(f"{METHOD} {name} epoch {epoch}: non-finite loss {row}")
+                raise TrainingDivergedError(
+                    f"{METHOD} {name} epoch {epoch}: non-finite loss {row}. Inputs far from "
+                    "unit scale (positions in mm?) or a learning rate too high make it diverge.")
             end = epoch == tc.epochs - 1
             save = end or (epoch + 1) % max(tc.checkpoint_every, 1) == 0
             if last_stage and len(val_ds) and save:

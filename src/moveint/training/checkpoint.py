@@ -145,6 +145,38 @@ EXECUTION_ONLY = frozenset({"device", "num_threads", "gru_backend", "lstm_backen
                             "checkpoint_every"})
 
 
+def existing_run(run: str | os.PathLike, method: str, info: Any, resume: bool
+                 ) -> dict[str, Any] | None:
+    """The config of the run already in ``run`` (None if there is none), once it is safe to
+    continue or re-use it for ``method`` on the dataset ``info`` (a ``DatasetInfo``).
+
+    Refused with a ``CheckpointError``: an existing run without ``resume``, another method or
+    dataset, and a data file whose sha256 differs from the one the run was trained on (the
+    file was changed or replaced: resuming would mix two datasets, re-using would report the
+    old data's scores for the new file).
+    """
+    run = Path(run)
+    if not (run / CONFIG).exists():
+        return None
+    if not resume:
+        raise CheckpointError(f"{run} already holds a run; pass --resume (resume=True) to "
+                              "continue it, or choose a new --out directory")
+    saved = load_json(run / CONFIG)
+    if saved.get("method", "moveint") != method or saved.get("dataset") != info.name:
+        raise CheckpointError(f"{run} holds a '{saved.get('method', 'moveint')}' run on "
+                              f"'{saved.get('dataset')}', not {method} on '{info.name}'; use a "
+                              "new --out directory")
+    data = saved.get("data") or {}
+    was, now = data.get("sha256"), getattr(info, "sha256", None)
+    if was and now and was != now:
+        raise CheckpointError(
+            f"{run} was trained on {data.get('file')} with sha256 {was[:12]}…, but the data "
+            f"file read now ({info.file}) has sha256 {now[:12]}…: the file was changed or "
+            "replaced since. Continuing or re-using the run would mix the two; train into a new "
+            "--out directory, or restore the file the run was trained on.")
+    return saved
+
+
 def check_settings(run: str | os.PathLike, saved: dict[str, Any], asked: dict[str, Any],
                    what: str = "training settings") -> None:
     """Refuse to continue or re-use the run in ``run`` for settings other than its own.

@@ -83,13 +83,8 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
     train = {"seed": seed, "epochs": epochs, "states": [int(k) for k in states],
              "shrinkage": [float(s) for s in shrinkage], "val_fraction": val_fraction,
              "val_seed": val_seed}
-    if (run / ck.CONFIG).exists():
-        if not resume:
-            raise CheckpointError(f"{run} already holds a run; pass resume=True to continue it")
-        saved = ck.load_json(run / ck.CONFIG)
-        if saved.get("method") != "hmm-gmr" or saved.get("dataset") != ds.name:
-            raise CheckpointError(f"{run} holds a '{saved.get('method')}' run on "
-                                  f"'{saved.get('dataset')}', not hmm-gmr on '{ds.name}'")
+    saved = ck.existing_run(run, "hmm-gmr", ds.info, resume)
+    if saved is not None:
         ck.check_settings(run, saved["train"], train)
         if (run / ck.STATE).exists() and ck.load_state(run / ck.STATE).get("finished"):
             return run

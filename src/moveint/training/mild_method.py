@@ -117,17 +117,9 @@ def _val_error(net: M.MILD, hmms: list[HMM], val: InteractionDataset,
 class _Run:
     """Run-directory bookkeeping shared by both stages: config, resume, per-epoch saving."""
 
-    def __init__(self, run: Path, resume: bool, dataset: str) -> None:
+    def __init__(self, run: Path, resume: bool, info: DatasetInfo) -> None:
         self.run = run
-        self.saved: dict[str, Any] | None = None
-        if (run / ck.CONFIG).exists():
-            if not resume:
-                raise CheckpointError(f"{run} already holds a run; pass resume=True to continue "
-                                      "it, or choose a new directory")
-            self.saved = ck.load_json(run / ck.CONFIG)
-            if self.saved.get("method") != "mild" or self.saved.get("dataset") != dataset:
-                raise CheckpointError(f"{run} holds a '{self.saved.get('method')}' run on "
-                                      f"'{self.saved.get('dataset')}', not mild on '{dataset}'")
+        self.saved = ck.existing_run(run, "mild", info, resume)
         self.state = ck.load_state(run / ck.STATE) if (run / ck.STATE).exists() else None
 
     @property
@@ -185,7 +177,7 @@ def train_hhi(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     one HMM per action over [z¹; z²], rebuilt after every epoch (§A2)."""
     run = Path(run_dir)
     ds = load(dataset, "train", data_dir)
-    r = _Run(run, resume, ds.name)
+    r = _Run(run, resume, ds.info)
     tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, val_fraction=val_fraction,
                    num_threads=num_threads)
     if r.saved is not None:  # continue or re-use it only with its own settings
@@ -314,7 +306,7 @@ def train_hri(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs
     """The HRI stage (§A3): frozen human VAE + HMMs of an HHI-stage run, new robot VAE."""
     run = Path(run_dir)
     ds = load(dataset, "train", data_dir)
-    r = _Run(run, resume, ds.name)
+    r = _Run(run, resume, ds.info)
     tr = MILDTrain(seed=seed, epochs=epochs, lr=lr, variant=variant, cov_cond=cov_cond,
                    val_fraction=val_fraction, num_threads=num_threads)
     if r.saved is not None:  # continue or re-use it only with its own settings

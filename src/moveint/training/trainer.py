@@ -25,7 +25,7 @@ import torch
 import moveint
 from moveint import activations as acts
 from moveint.datasets import InteractionDataset, data_record, load, split_validation
-from moveint.errors import CheckpointError, ConfigError, MoveintWarning
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning, TrainingDivergedError
 from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
@@ -199,6 +199,22 @@ class _Log:
             self._w.close()
 
 
+def _warn_thin_validation(ds: InteractionDataset, val: InteractionDataset, fraction: float) -> None:
+    """Say when model selection has nothing (or not every action) to select on."""
+    names = ds.info.action_names
+    counts = np.bincount(ds.actions, minlength=len(names))
+    missing = [names[a] for a in np.unique(ds.actions) if a not in set(val.actions.tolist())]
+    if not missing:
+        return
+    what = ("no trajectory at all: no model selection, the last epoch is kept" if not len(val)
+            else f"none of {missing}: the checkpoint is selected on the other actions only")
+    warnings.warn(f"'{ds.name}': val_fraction {fraction} holds out {what} (an action needs >= 3 "
+                  f"training trajectories to give one; counts per action: "
+                  f"{dict(zip(names, counts.tolist(), strict=True))}). Record more "
+                  "demonstrations, or pass --val-fraction 0 to train on all of them knowingly.",
+                  MoveintWarning, stacklevel=3)
+
+
 def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
           model: MoVEIntConfig | None = None, config: TrainConfig | None = None,
           resume: bool = False, data_dir: str | os.PathLike | None = None,
@@ -212,14 +228,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     ds = load(dataset, "train", data_dir) if isinstance(dataset, str) else dataset
     if ds.split != "train":
         raise ValueError("train() takes the 'train' split; the test split is for evaluation only")
-    if (run / ck.CONFIG).exists():
-        if not resume:
-            raise CheckpointError(f"{run} already holds a run; pass --resume to continue it, or "
-                                  "choose a new --out directory")
-        saved = ck.load_json(run / ck.CONFIG)
-        if saved.get("dataset") != ds.name:
-            raise CheckpointError(f"{run} was trained on '{saved.get('dataset')}', not "
-                                  f"'{ds.name}'; use a new --out directory")
+    saved = ck.existing_run(run, "moveint", ds.info, resume)
+    if saved is not None:
         # an explicit config must be the run's own: resuming never changes what is trained
         if config is not None:
             ck.check_settings(run, saved["train"], config.to_dict())
@@ -245,6 +255,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             f"needs >= 3 training trajectories to give one; counts per action: "
             f"{np.bincount(ds.actions).tolist()}), so patience / refit have nothing to select on. "
             "Drop them, or record more demonstrations.")
+    if config.val_fraction > 0:
+        _warn_thin_validation(ds, val, config.val_fraction)
     init_record, init_weights = None, None
     if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
         with torch.random.fork_rng():  # check the source before a run directory is written
@@ -327,6 +339,11 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                 sums += [t.item() for t in terms]
             terms_mean = dict(zip(("loss", "recon_vae", "recon_bc", "kl", "sep"),
                                   (sums / len(order)).tolist(), strict=True))
+            if not np.isfinite(sums).all():  # before anything is saved: the run keeps epoch - 1
+                raise TrainingDivergedError(
+                    f"{ds.name}: the loss of epoch {epoch} is not finite ({terms_mean}); {run} "
+                    f"keeps epoch {epoch - 1}. Inputs far from unit scale (positions in mm?) or "
+                    "a learning rate too high (--lr) make training diverge.")
             # without a validation split (the refit phase) the last epoch is the model
             model_out = net if ema is None else ema.module
             val_err = validation_error(model_out, val, val_data) if len(val) else math.nan
