@@ -81,3 +81,18 @@ def test_a_method_that_cannot_run_is_left_out_with_its_reason(tmp_path, monkeypa
     cmp.save(c, tmp_path / "t")  # every format copes with the missing column
     with pytest.raises(ConfigError, match="no wiring"):
         cmp.compare("synthetic", ["mild"], [0], tmp_path, epochs=2, log=lambda *_: None)
+
+
+def test_own_names_are_escaped_in_the_latex_and_markdown_tables():
+    from moveint.evaluation.compare import Comparison, format_latex, format_markdown
+    from moveint.evaluation.reproduce import SeedSummary
+
+    rows = {"moveint": [SeedSummary(a, 0.1, 0.01, [0.1], None, None)
+                        for a in ("a & b", "100% $x", "pick_up", "x|y")]}
+    c = Comparison("lab_data #2", "(rad)^2", [0], rows, {}, "own data")
+    tex = format_latex(c)
+    assert r"a \& b" in tex and r"100\% \$x" in tex and r"pick\_up" in tex and r"lab\_data \#2" in tex
+    body = [line for line in tex.splitlines() if not line.startswith("%")]
+    assert all(line.count("&") - line.count(r"\&") == 2 for line in body if "0.100" in line)
+    md = format_markdown(c)
+    assert r"| x\|y |" in md and md.count("\n| ") == 5  # header + 4 rows, one cell each

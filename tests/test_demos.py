@@ -334,3 +334,16 @@ def test_millimetres_are_converted_or_refused_and_names_cannot_escape(tmp_path):
     for bad in ("../escape", "a/b", ".hidden"):
         with pytest.raises(DataError, match="cannot name a folder"):
             save_demos(tmp_path / "c.npz", bad, train_demos, test_demos, **kw)
+
+
+def test_near_misses_of_a_demonstrations_path_get_a_hint(tmp_path, monkeypatch):
+    path = _save(tmp_path / "d.npz")
+    with pytest.raises(DataError, match=r"did you mean '.*d\.npz'"):
+        load(str(path)[:-4])
+    with pytest.raises(DataError, match="moveint data from-csv"):
+        load(str(tmp_path / "rec.csv"))
+    with pytest.raises(DataError, match="moveint data from-csv"):
+        load(str(tmp_path))  # a folder of recordings
+    (tmp_path / "rec.npz").write_text("time,x\n0,1\n")  # a CSV renamed
+    with pytest.raises(DataError, match="your own demonstrations: write them with"):
+        load(str(tmp_path / "rec.npz"))

@@ -245,3 +245,19 @@ def test_em_stops_at_the_last_finite_model_when_zero_transitions_strand_a_window
     assert history == []
     for field in ("pi", "A", "mu", "sigma"):
         np.testing.assert_array_equal(getattr(out, field), getattr(hmm, field))
+
+
+def test_an_empty_validation_split_is_named_before_the_grid_is_fitted(tmp_path):
+    """2 trajectories per action: every grid point used to be fitted (seconds each) and then
+    blamed ('try fewer states or more shrinkage')."""
+    from test_demos import _save
+
+    from moveint.errors import ConfigError
+    from moveint.training.hmm_gmr_method import fit_hmm_gmr
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))
+    with pytest.raises(ConfigError, match=r"holds out no trajectory .*one grid point"):
+        fit_hmm_gmr(path, tmp_path / "r", progress=False)
+    assert not (tmp_path / "r").exists()
+    run = fit_hmm_gmr(path, tmp_path / "one", states=[2], shrinkage=[1.0], progress=False)
+    assert ck.load_json(run / ck.CONFIG)["selected"]["num_states"] == 2

@@ -149,6 +149,12 @@ def get_spec(name: str) -> DatasetSpec:
     if name not in REGISTRY:
         close = difflib.get_close_matches(name, names(), n=1, cutoff=0.3)
         hint = f" Did you mean '{close[0]}'?" if close else ""
+        given = Path(name)
+        if given.suffix.lower() in (".csv", ".tsv", ".txt") or given.is_dir():
+            hint = (" Recordings in CSV files become a dataset with `moveint data from-csv "
+                    "DIR --out FILE.npz ...`; then pass FILE.npz.")
+        elif Path(f"{name}.npz").is_file():
+            hint = f" Your own demonstrations are given by their file: did you mean '{name}.npz'?"
         raise DataError(f"unknown dataset '{name}'.{hint} Known: {', '.join(names())}")
     return REGISTRY[name]
 

@@ -111,8 +111,9 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
         archive = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as exc:
         raise DataError(
-            f"{path}: not a readable .npz archive ({exc}); re-download it with "
-            "`moveint data download NAME`."
+            f"{path}: not a readable .npz archive ({exc}). A registered dataset's file: "
+            "re-download it with `moveint data download NAME`; your own demonstrations: write "
+            "them with `moveint data from-csv` or moveint.datasets.save_demos."
         ) from exc
     with archive:
         for member in archive.namelist():

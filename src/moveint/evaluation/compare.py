@@ -129,15 +129,29 @@ def format_text(c: Comparison) -> str:
     return "\n".join(lines)
 
 
+_TEX = {"\\": r"\textbackslash{}", "&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#",
+        "_": r"\_", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}"}
+
+
+def _tex(text: str) -> str:
+    """``text`` as LaTeX prints it (own action / dataset names may hold & % _ $ ...)."""
+    return "".join(_TEX.get(ch, ch) for ch in text)
+
+
+def _md(text: str) -> str:
+    """``text`` inside a Markdown table cell."""
+    return text.replace("\\", "\\\\").replace("|", "\\|")
+
+
 def format_markdown(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
     ms = list(c.rows)
-    out = [f"**{c.dataset}**, unit {c.unit}, {_epochs(c)}seeds {', '.join(map(str, c.seeds))}: "
+    out = [f"**{_md(c.dataset)}**, unit {c.unit}, {_epochs(c)}seeds {', '.join(map(str, c.seeds))}: "
            "mean ± std across seeds (paper: mean ± std over windows)", "",
            "| action | " + " | ".join(PAPER_NAMES.get(m, m) for m in ms) + " |",
            "|---|" + "---|" * len(ms)]
     for i, a in enumerate(actions):
-        out.append(f"| {a} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c, a, m)})"
+        out.append(f"| {_md(a)} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c, a, m)})"
                                             for m in ms) + " |")
     out += ([""] + [f"- {m} was given: {n}" for m, n in c.protocol().items()]
             + [f"- {m}: {n}" for m, n in c.notes.items()]
@@ -163,9 +177,9 @@ def format_latex(c: Comparison) -> str:
             txt = f"{c.rows[m][i].mean:.3f} $\\pm$ {c.rows[m][i].std:.3f}"
             cells.append(rf"\textbf{{{txt}}}" if m == best else txt)
         unit = "cm" if "x100" in c.unit else "rad"  # the paper's row labels
-        first = rf"\multirow{{{len(actions)}}}{{*}}{{{c.dataset} ({unit})}}" if i == 0 else ""
+        first = rf"\multirow{{{len(actions)}}}{{*}}{{{_tex(c.dataset)} ({unit})}}" if i == 0 else ""
         end = r" \\ \hline" if i == len(actions) - 1 else rf" \\ \cline{{2-{len(ms) + 2}}}"
-        lines.append(f"{first} & {a} & " + " & ".join(cells) + end)
+        lines.append(f"{first} & {_tex(a)} & " + " & ".join(cells) + end)
     lines.append(r"\end{tabular}")
     return "\n".join(lines) + "\n"
 

@@ -116,7 +116,7 @@ def play(run_dir: str | os.PathLike, dataset: str | None = None, trajectory: int
     policy = ReactivePolicy.from_run(run, backend, **opts)
     x, y = traj.samples(info.window)
     model, _ = load_model(run)
-    batch = model.predict(torch.as_tensor(x, dtype=torch.float32))["robot"].numpy()
+    batch = model.predict(torch.tensor(x, dtype=torch.float32))["robot"].numpy()
     preds, lat, results = stream(policy, frames)
     k = len(x)
     if len(preds) < k:

@@ -181,9 +181,9 @@ def to_tensors(ds: InteractionDataset) -> list[TrajTensors]:
         if len(x) == 0:
             continue  # too short for one window: no sample (PROTOCOL §2)
         f = torch.float32
-        out.append(TrajTensors(t.action, torch.as_tensor(t.human, dtype=f),
-                               torch.as_tensor(t.robot, dtype=f), torch.as_tensor(x, dtype=f),
-                               torch.as_tensor(y, dtype=f)))
+        out.append(TrajTensors(t.action, torch.tensor(t.human, dtype=f),
+                               torch.tensor(t.robot, dtype=f), torch.tensor(x, dtype=f),
+                               torch.tensor(y, dtype=f)))
     return out
 
 
@@ -202,11 +202,11 @@ class BuetepagePredictor:
         K = num_windows(traj.length, cfg.window)
         if K == 0:
             return {"robot": np.zeros((0, cfg.target_dim), dtype=np.float32)}
-        human = torch.as_tensor(traj.human, dtype=torch.float32)
+        human = torch.tensor(traj.human, dtype=torch.float32)
         if cfg.kind == "hhi":
             pred = self.model.predict_hhi(human, traj.action, K)
         else:
-            robot = torch.as_tensor(traj.robot, dtype=torch.float32)
+            robot = torch.tensor(traj.robot, dtype=torch.float32)
             pred = rollout_hri(self.model, human, robot, traj.action, cfg.num_actions, K,
                                cfg.window)
         return {"robot": pred.numpy()}

@@ -90,6 +90,14 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
             return run
         train = saved["train"]
     fit, val = split_validation(ds, train["val_fraction"], train["val_seed"])
+    grid = len(train["states"]) * len(train["shrinkage"])
+    if not len(val) and grid > 1:  # before fitting the grid: nothing could select among it
+        raise ConfigError(
+            f"'{ds.name}': HMM-GMR picks (K, n0) from a grid of {grid} on the validation split, "
+            f"but val_fraction {train['val_fraction']} holds out no trajectory (an action needs "
+            ">= 3 training trajectories to give one; counts per action: "
+            f"{np.bincount(ds.actions).tolist()}). Record more demonstrations, or give one "
+            "grid point (states=[K], shrinkage=[n0]).")
     base = dict(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim, dataset=ds.name,
                 window=ds.info.window, **model_kw)
     config = {"method": "hmm-gmr", "dataset": ds.name,
@@ -124,11 +132,13 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
             if progress:
                 print(f"  hmm-gmr {ds.name}: K={k:<3} n0={n0:<6g} val={row['val_error']:.4g} "
                       f"({row['seconds']:.0f} s)", flush=True)
-    finite = [r for r in done.values() if np.isfinite(r["val_error"])]
+    # without a validation split the grid has one point (checked above): nothing to select
+    finite = [r for r in done.values() if np.isfinite(r["val_error"]) or not len(val)]
     if not finite:
         raise ConfigError(f"{run}: every (K, n0) of the grid gave a non-finite validation error "
                           f"on '{ds.name}'; try fewer states or more shrinkage (states=, shrinkage=)")
-    best = min(finite, key=lambda r: (r["val_error"], r["num_states"], r["shrinkage"]))
+    best = min(finite, key=lambda r: (r["val_error"] if len(val) else 0.0, r["num_states"],
+                                      r["shrinkage"]))
     cfg = H.HMMGMRConfig(num_states=best["num_states"], shrinkage=best["shrinkage"], **base)
     t0 = time.perf_counter()
     model = H.fit(_joint(ds), cfg, seed)  # refit on all training trajectories

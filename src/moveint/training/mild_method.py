@@ -446,7 +446,7 @@ class MILDPredictor:
     def predict_trajectory(self, traj: Trajectory, info: DatasetInfo) -> dict[str, np.ndarray]:
         x, _ = traj.samples(info.window)
         return M.predict(self.model, self.hmms[traj.action],
-                         torch.as_tensor(x, dtype=torch.float32))
+                         torch.tensor(x, dtype=torch.float32))
 
 
 def load_mild(run_dir: str | os.PathLike) -> MILDPredictor:

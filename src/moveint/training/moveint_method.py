@@ -30,7 +30,7 @@ class MoVEIntPredictor:
 
     def predict_trajectory(self, traj: Trajectory, info: DatasetInfo) -> dict[str, np.ndarray]:
         x, _ = traj.samples(info.window)
-        out = self.model.predict(torch.as_tensor(x, dtype=torch.float32), components=True)
+        out = self.model.predict(torch.tensor(x, dtype=torch.float32), components=True)
         return {k: v.numpy() for k, v in out.items()}
 
 

@@ -163,9 +163,9 @@ def to_tensors(ds: InteractionDataset, device: str = "cpu"
                ) -> list[tuple[torch.Tensor, torch.Tensor]]:
     out = []
     for i in range(len(ds)):
-        x, y = ds.samples(i)
-        out.append((torch.as_tensor(x, dtype=torch.float32, device=device),
-                    torch.as_tensor(y, dtype=torch.float32, device=device)))
+        x, y = ds.samples(i)  # read-only arrays: copied (torch.as_tensor would warn)
+        out.append((torch.tensor(x, dtype=torch.float32, device=device),
+                    torch.tensor(y, dtype=torch.float32, device=device)))
     return out
 
 
