@@ -347,3 +347,23 @@ def test_near_misses_of_a_demonstrations_path_get_a_hint(tmp_path, monkeypatch):
     (tmp_path / "rec.npz").write_text("time,x\n0,1\n")  # a CSV renamed
     with pytest.raises(DataError, match="your own demonstrations: write them with"):
         load(str(tmp_path / "rec.npz"))
+
+
+def test_plot_and_report_read_a_moved_demonstrations_file(tmp_path, capsys):
+    """The moved-file message says 'pass --dataset PATH.npz'; plot and report had no such option."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from moveint.cli import main
+
+    path = _save(tmp_path / "d.npz")
+    run = train(str(path), tmp_path / "run", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    moved = tmp_path / "elsewhere.npz"
+    shutil.move(path, moved)
+    assert main(["plot", str(run), "--out", str(tmp_path / "p.png")]) == 2
+    assert "--dataset PATH.npz" in capsys.readouterr().err
+    assert main(["plot", str(run), "--dataset", str(moved), "--out", str(tmp_path / "p.png")]) == 0
+    assert main(["report", str(run), "--dataset", str(moved), "--no-figures",
+                 "--out", str(tmp_path / "r.html")]) == 0
+    assert "push" in (tmp_path / "r.html").read_text() and (tmp_path / "p.png").stat().st_size > 0

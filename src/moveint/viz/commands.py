@@ -29,6 +29,13 @@ def _plot(args: argparse.Namespace) -> None:
     from moveint.viz.animation import animate_trajectory
     from moveint.viz.figures import plot_trajectory, save_figure
 
+    ds = None
+    if args.dataset is not None:  # read the run's data from elsewhere (e.g. a moved .npz)
+        from moveint.training.methods import load_predictor
+        from moveint.viz.data import load_split
+
+        ds = load_split(load_predictor(args.run_dir).config, args.split, args.data_dir,
+                        args.dataset)
     suffix = ".gif" if args.animate else ".png"
     out = Path(args.out) if args.out else _default_out(args.run_dir, args.split, args.trajectory, suffix)
     if args.animate:
@@ -36,11 +43,11 @@ def _plot(args: argparse.Namespace) -> None:
             raise SystemExit(f"moveint plot --animate: --out must end in .gif, not '{out.suffix}'")
         animate_trajectory(args.run_dir, args.trajectory, args.split, args.data_dir, out,
                            partner_distance=args.partner_distance, max_frames=args.max_frames,
-                           fps=args.fps, dpi=args.dpi or 72)
+                           fps=args.fps, dpi=args.dpi or 72, dataset=ds)
     else:
         fig = plot_trajectory(args.run_dir, args.trajectory, args.split, args.data_dir,
                               partner_distance=args.partner_distance, n_poses=args.poses,
-                              dpi=args.dpi or 100)
+                              dpi=args.dpi or 100, dataset=ds)
         save_figure(fig, out)
     print(f"wrote {out}")
 
@@ -51,7 +58,7 @@ def _report(args: argparse.Namespace) -> None:
 
     out = write_report(args.run_dirs, args.out, args.data_dir, args.split,
                        figures=not args.no_figures, dpi=args.dpi,
-                       partner_distance=args.partner_distance)
+                       partner_distance=args.partner_distance, source=args.dataset)
     print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, self-contained)")
 
 
@@ -67,6 +74,8 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
     pl.add_argument("--trajectory", "-k", type=int, default=0, metavar="K",
                     help="index of the trajectory in the split (default 0)")
     pl.add_argument("--split", default="test", choices=["train", "test"])
+    pl.add_argument("--dataset", default=None, metavar="NAME|PATH.npz",
+                    help="read the run's data from here (e.g. its demonstrations file, moved)")
     pl.add_argument("--out", "-o", default=None,
                     help="output file (.png, .pdf, .svg; .gif with --animate); default "
                          "DATASET-RUN-SPLITK.png in the current directory")
@@ -90,6 +99,8 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
     rp.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     rp.add_argument("--out", "-o", default="report.html")
     rp.add_argument("--split", default="test", choices=["train", "test"])
+    rp.add_argument("--dataset", default=None, metavar="NAME|PATH.npz",
+                    help="read every run's data from here (e.g. their demonstrations file, moved)")
     rp.add_argument("--no-figures", action="store_true", help="tables and curves only")
     rp.add_argument("--dpi", type=float, default=80, help="resolution of the embedded figures")
     rp.add_argument("--partner-distance", type=float, default=None, metavar="M")

@@ -68,12 +68,13 @@ def _as_predictor(run: str | os.PathLike | Predictor) -> tuple[Predictor, str]:
     return run, "<predictor>"
 
 
-def load_split(config: dict[str, Any], split: str, data_dir: str | os.PathLike | None
-               ) -> InteractionDataset:
-    """The ``split`` of the dataset a run was trained on."""
+def load_split(config: dict[str, Any], split: str, data_dir: str | os.PathLike | None,
+               source: str | None = None) -> InteractionDataset:
+    """The ``split`` of the dataset a run was trained on (``source``: where to read it, e.g. the
+    run's own demonstrations file after it moved; see ``datasets.load_for_run``)."""
     if "dataset" not in config:
         raise CheckpointError("the run's config names no dataset")
-    return load_for_run(config, split, data_dir)
+    return load_for_run(config, split, data_dir, source)
 
 
 def _check(name: str, arr: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

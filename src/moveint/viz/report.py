@@ -78,15 +78,17 @@ def _ratio(ours: float, paper: float | None) -> str:
 def analyse_run(run: str | os.PathLike, split: str = "test",
                 data_dir: str | os.PathLike | None = None, figures: bool = True,
                 dpi: float = REPORT_DPI, partner_distance: float | None = None,
-                _cache: dict | None = None) -> RunReport:
-    """Predict every trajectory of ``split`` once: Table II scores, curves, one figure per action."""
+                _cache: dict | None = None, source: str | None = None) -> RunReport:
+    """Predict every trajectory of ``split`` once: Table II scores, curves, one figure per action.
+
+    ``source``: where to read the run's data from (as ``evaluate --dataset``)."""
     run = Path(run)
     predictor = load_predictor(run)
     cfg = predictor.config
-    key = (cfg.get("dataset"), split, str(registry.resolve_data_dir(cfg, data_dir)))
+    key = (cfg.get("dataset"), split, str(registry.resolve_data_dir(cfg, data_dir)), source)
     cache = _cache if _cache is not None else {}
     if key not in cache:
-        cache[key] = load_split(cfg, split, data_dir)
+        cache[key] = load_split(cfg, split, data_dir, source)
     ds: InteractionDataset = cache[key]
     outs = [predictor.predict_trajectory(t, ds.info) for t in ds]
     method = str(cfg.get("method", "moveint"))
@@ -340,12 +342,14 @@ def render_html(reports: list[RunReport], title: str = "moveint report") -> str:
 def write_report(runs: Sequence[str | os.PathLike], out: str | os.PathLike = "report.html",
                  data_dir: str | os.PathLike | None = None, split: str = "test", *,
                  figures: bool = True, dpi: float = REPORT_DPI,
-                 partner_distance: float | None = None, title: str = "moveint report") -> Path:
+                 partner_distance: float | None = None, title: str = "moveint report",
+                 source: str | None = None) -> Path:
     """Write one self-contained HTML page about ``runs``; returns its path.
 
     Per run: the Table II measure per action beside the paper's value, the training curves and
     (``figures``) the Fig. 4 layout for the first trajectory of each action. Several runs of one
     dataset and method are also summarised across runs (mean ± std of the per-run means).
+    ``source`` reads every run's data from there (a moved demonstrations file).
     """
     if not runs:
         raise ValueError("write_report needs at least one run directory")
@@ -355,7 +359,8 @@ def write_report(runs: Sequence[str | os.PathLike], out: str | os.PathLike = "re
     for r in runs:
         key = _same_run(Path(r))
         if key not in done:
-            done[key] = analyse_run(r, split, data_dir, figures, dpi, partner_distance, cache)
+            done[key] = analyse_run(r, split, data_dir, figures, dpi, partner_distance, cache,
+                                    source)
         reports.append(done[key])
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
