@@ -96,3 +96,17 @@ def test_own_names_are_escaped_in_the_latex_and_markdown_tables():
     assert all(line.count("&") - line.count(r"\&") == 2 for line in body if "0.100" in line)
     md = format_markdown(c)
     assert r"| x\|y |" in md and md.count("\n| ") == 5  # header + 4 rows, one cell each
+
+
+def test_compare_says_when_model_selection_had_no_validation_split(tmp_path, capsys):
+    """2 demonstrations per action: the 'checkpoint picked on it' protocol line was false."""
+    from test_demos import _save
+
+    from moveint.errors import MoveintWarning
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))
+    with pytest.warns(MoveintWarning, match="no model selection"):
+        assert main(["compare", "--dataset", path, "--methods", "moveint", "--seeds", "0",
+                     "--epochs", "1", "--out", str(tmp_path / "runs"), "--jobs", "1"]) == 0
+    assert "moveint-seed0: the validation split was empty, so the last epoch was kept" in \
+        capsys.readouterr().out

@@ -86,11 +86,25 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
         rows[m] = summary
         paper_omitted = paper_omitted or results[0].paper_note()
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
+        if m == "moveint":
+            dev |= _selection_notes([r.run for r in results])
         if dev:
             notes[m] = "; ".join(sorted(dev))
     if not rows:
         raise first_error
     return Comparison(info.name, info.error_unit, seeds, rows, notes, paper_omitted, epochs)
+
+
+def _selection_notes(runs: list[str]) -> set[str]:
+    """Where PROTOCOL's "the checkpoint picked on it" does not hold: runs whose validation
+    split came out empty (own data with < 3 demonstrations of every action)."""
+    from moveint.training import checkpoint as ck
+
+    configs = {Path(r).name: ck.load_json(Path(r) / ck.CONFIG) for r in runs}
+    empty = [name for name, cfg in configs.items()  # a refit run selects on its "select" run
+             if "refit" not in cfg and not (cfg.get("splits") or {}).get("val", [None])]
+    return ({f"{', '.join(empty)}: the validation split was empty, so the last epoch was kept "
+             "(no model selection)"} if empty else set())
 
 
 def _epochs(c: Comparison) -> str:
