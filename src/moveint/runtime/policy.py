@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -194,6 +195,16 @@ class PolicyOptions:
                 raise ConfigError(f"{name}={getattr(self, name)!r}: must be True or False")
 
 
+def _caller() -> int:
+    """``stacklevel`` of the first frame outside ``moveint.runtime``: a warning then points at
+    the user's ``step()`` / ``run()`` / ``from_run()`` call, whichever path led to it."""
+    here = os.path.dirname(__file__) + os.sep
+    frame, level = sys._getframe(2), 2  # 1 = the function calling warnings.warn
+    while frame is not None and frame.f_code.co_filename.startswith(here):
+        frame, level = frame.f_back, level + 1
+    return level
+
+
 def _finite(v: object) -> bool:
     return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool) \
         and math.isfinite(v)
@@ -293,7 +304,7 @@ class ReactivePolicy:
             why = usable_stats(observation_stats, self.n_pos)
             if why is not None:  # say so now, not on frame 30 of the first interaction
                 warnings.warn(f"{info.name}: the run's observation_stats cannot be used ({why}); "
-                              "the convention check is off", ConventionWarning, stacklevel=3)
+                              "the convention check is off", ConventionWarning, stacklevel=_caller())
                 self.observation_stats = None
         self.reset()
 
@@ -460,7 +471,7 @@ class ReactivePolicy:
             warnings.warn(f"{self.info.name}: stamp {t!r} s is {self._stamp - t:.4g} s before the "  # type: ignore[operator]
                           f"previous frame's {self._stamp!r} s: the clock stepped back, so the "
                           "window restarts on this frame (reset() at the start of every "
-                          "interaction avoids this)", TimingWarning, stacklevel=3)
+                          "interaction avoids this)", TimingWarning, stacklevel=_caller())
             self._stream.interrupt()
             self._clock = self._stamp = t
             return
@@ -498,7 +509,7 @@ class ReactivePolicy:
             f"{self.info.name}: frames are stamped {median:.4g} s apart (median of the first "
             f"{RATE_FRAMES}), but input_rate is {rate:g} Hz ({1 / rate:.4g} s): gaps and "
             f"velocities are counted at the wrong rate.{fix}")
-        warnings.warn(self.timing_note, TimingWarning, stacklevel=4)  # the step() caller
+        warnings.warn(self.timing_note, TimingWarning, stacklevel=_caller())
 
     def _reject(self, msg: str) -> ObservationError:
         """Count the rejected frame as missing (its time slot stays) and return the error."""
@@ -595,7 +606,7 @@ class ReactivePolicy:
         if note is not None:
             self.convention_note = f"{self.info.name}: {note}"
             warnings.warn(self.convention_note + " (PolicyOptions(check_convention=False) "
-                          "silences this)", ConventionWarning, stacklevel=5)  # the step() caller
+                          "silences this)", ConventionWarning, stacklevel=_caller())
 
     def _consume(self, win: np.ndarray) -> None:
         """Run the model on one ready window (w F,) and keep the state and prediction."""
