@@ -199,6 +199,27 @@ class _Log:
             self._w.close()
 
 
+def _versions() -> dict[str, str]:
+    try:
+        import numba
+        nb = numba.__version__
+    except ImportError:
+        nb = "not installed"
+    return {"moveint": moveint.__version__, "torch": torch.__version__, "numpy": np.__version__,
+            "numba": nb, "python": platform.python_version(),
+            "cpu": _cpu_name()}
+
+
+def _cpu_name() -> str:
+    try:  # Linux: the model name; elsewhere what platform knows
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def _warn_thin_validation(ds: InteractionDataset, val: InteractionDataset, fraction: float) -> None:
     """Say when model selection has nothing (or not every action) to select on."""
     names = ds.info.action_names
@@ -272,8 +293,9 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             "train": config.to_dict(), "data": data_record(ds.info),
             "observation_stats": ds.position_stats(),  # training split only (runtime checks)
             **({"initialised_from": init_record} if init_record else {}),
-            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
-                         "python": platform.python_version()}})
+            # numerics depend on these builds (and the CPU): a fixed seed repeats bit for bit
+            # only where they are the same (docs/reproduction.md)
+            "versions": _versions()})
         (run / ck.HISTORY).unlink(missing_ok=True)
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,
