@@ -93,7 +93,7 @@ def streamed(policy: ReactivePolicy, frames) -> list:
 def test_stream_matches_batch_nuisi_pepper(pepper_run, data_dir, backend):
     ds = load("nuisi-pepper", "test", data_dir)
     policy = ReactivePolicy.from_run(pepper_run, backend)
-    worst = 0.0
+    worst, held = 0.0, None
     for i in (0, 4, 7, 10):  # one trajectory of every action
         traj = ds[i]
         ref = batch(pepper_run, traj, ds.info)
@@ -101,7 +101,10 @@ def test_stream_matches_batch_nuisi_pepper(pepper_run, data_dir, backend):
         results = policy.run(traj.human[:, :9])
         # after frame t >= 4 the policy's window is batch window t - 4
         assert [r.updated for r in results[:5]] == [False] * 4 + [True]
-        assert all(r.warming_up and r.command is None for r in results[:4])
+        # warming up: no command at first, then the last one sent is held across the reset
+        assert all(r.warming_up and (r.command is None if held is None else
+                                     np.array_equal(r.command, held)) for r in results[:4])
+        held = results[-1].command
         got = [r for r in results if r.updated][: len(ref["robot"])]
         assert len(got) == len(ref["robot"])
         pred = np.stack([r.window.reshape(-1) for r in got])
@@ -778,9 +781,18 @@ def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
     first = next(r for r in pol.run(arm_motion(40, seed=3) + 0.3) if r.updated)
     assert np.abs(first.command - last).max() <= 0.005 + 1e-12
     pose = np.array([0.5, -0.5, 0.5, 0.5])
-    pol.reset(command=pose)
-    first = next(r for r in pol.run(arm_motion(40)) if r.updated)
-    assert np.abs(first.command - pose).max() <= 0.005 + 1e-12
+    for init in (None, [0.0, -0.5, 0.0, 0.5]):  # with initial_command too (it was ignored then)
+        pol = ReactivePolicy.from_run(run, FAST[0], max_delta=0.005, initial_command=init)
+        pol.run(arm_motion(40))
+        pol.reset(command=pose)
+        res = pol.run(arm_motion(40))
+        first = next(r for r in res if r.updated)
+        assert all(np.array_equal(r.command, pose) for r in res[:first.frame])  # held, no jump
+        assert np.abs(first.command - pose).max() <= 0.005 + 1e-12
+        last = res[-1].command
+        pol.reset()
+        res = pol.run(arm_motion(40, seed=5))
+        assert np.array_equal(res[0].command, last)  # the last command is held across reset
     with pytest.raises(ConfigError, match=r"reset\(command=...\) has 3 values"):
         pol.reset(command=[0, 0, 0])
 

@@ -89,11 +89,6 @@ def _check_meta(meta: dict, where: str) -> None:
                         "file with moveint.datasets.save_demos)")
     if not str(meta.get("name", "")).strip():
         raise DataError(f"{where}: the dataset needs a name")
-    if any(c in meta["name"] for c in "/\\:") or meta["name"].startswith(".") or \
-            any(ord(c) < 32 for c in meta["name"]):
-        raise DataError(f"{where}: name {meta['name']!r} cannot name a folder (it names the run "
-                        "directories of reproduce / compare): no '/', '\\', ':', control "
-                        "characters or leading '.'")
     if meta["name"] in names():
         raise DataError(f"{where}: name '{meta['name']}' is a registered dataset; give your "
                         "demonstrations their own name")
@@ -165,6 +160,12 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
             "window": int(window) if isinstance(window, numbers.Integral) else window,
             **({"human_units_given": given} if given != "m" else {})}
     _check_meta(meta, str(path))
+    # at save time only: files written before this check still load
+    nm = str(name)
+    if any(c in nm for c in "/\\:") or nm.startswith(".") or any(ord(c) < 32 for c in nm):
+        raise DataError(f"{path}: name {name!r} cannot name a folder (it names the run "
+                        "directories of reproduce / compare): no '/', '\\', ':', control "
+                        "characters or leading '.'")
     n_h, n_r = _raw_columns(meta)
     arrays: dict[str, np.ndarray] = {"__meta__": np.array(json.dumps(meta))}
     for split, split_demos in (("train", train), ("test", test)):

@@ -272,18 +272,19 @@ class ReactivePolicy:
             raise ConfigError(f"initial_command={opts.initial_command!r}: must be finite (it is "
                               "sent before the first prediction)")
         self._initial_clamped = False
-        if self.initial_command is not None and self.limits is not None:
-            # the limits hold for every command sent, this one included
-            inside = np.clip(self.initial_command, *self.limits)
-            self._initial_clamped = bool((inside != self.initial_command).any())
-            self.initial_command = inside
+        if self.initial_command is not None:
+            if self.limits is not None:  # the limits hold for every command sent, this one too
+                inside = np.clip(self.initial_command, *self.limits)
+                self._initial_clamped = bool((inside != self.initial_command).any())
+                self.initial_command = inside
+            self._readonly(self.initial_command)
         self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
                            else BodyFrame(origin=default_origin(info.name)))  # own copy: state
         self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
         # the largest joint displacement of one input frame that is not a glitch
         self._max_jump = (math.inf if opts.max_speed is None else
                           opts.max_speed / self.convention.input_rate)
-        self._anchor: np.ndarray | None = None  # the rate limit's start: the last command sent
+        self._cmd: np.ndarray | None = None  # the command sent (held), read-only
         self.timing_note: str | None = None  # set when the stamps do not fit input_rate
         self._h0 = np.zeros(model.hidden_size)
         self._h0.flags.writeable = False
@@ -333,18 +334,18 @@ class ReactivePolicy:
     def reset(self, command: Sequence[float] | None = None) -> None:
         """Start a new interaction: empty window, zero GRU state, start detection re-armed.
 
-        ``command``: the robot's current command (e.g. its joint angles now). With ``max_delta``
-        or ``smoothing`` the new interaction's first command moves from it; default: the last
-        command sent (``initial_command`` before any). Commands returned before the first
-        prediction stay ``initial_command`` (or None).
+        The command is held across the reset: until the new interaction's first prediction
+        ``command`` stays the last command sent (``initial_command`` before any), and with
+        ``max_delta`` or ``smoothing`` the first new command moves from it. ``command``: the
+        robot's current command (e.g. its joint angles now) to hold and move from instead.
         """
         if command is not None:
             c = self._vector(command, "reset(command=...)")
             if not np.isfinite(c).all():
                 raise ConfigError(f"reset(command={command!r}): must be finite")
-            self._anchor = self._readonly(c if self.limits is None else np.clip(c, *self.limits))
-        elif getattr(self, "_cmd", None) is not None:
-            self._anchor = self._cmd
+            self._cmd = self._readonly(c if self.limits is None else np.clip(c, *self.limits))
+        elif self._cmd is None:
+            self._cmd = self.initial_command
         self._stream.reset()
         self.body_frame.reset()
         self._h = self._h0
@@ -354,8 +355,6 @@ class ReactivePolicy:
         self._ref: np.ndarray | None = None  # start detection: first frame's joint positions
         self._pre: np.ndarray | None = None  # the last frame before the start
         self._fresh = True  # the next frame is the stream's first (units check, body frame)
-        self._cmd = None if self.initial_command is None else self._readonly(
-            self.initial_command.copy())
         self._last: np.ndarray | None = None  # the latest model output (read-only)
         self._held_reason = ""
         self._stamp: float | None = None  # the previous frame's capture time (step(stamp=))
@@ -626,7 +625,7 @@ class ReactivePolicy:
 
     def _command(self, raw: np.ndarray) -> tuple[bool, bool]:
         """Post-process the raw command into ``self._cmd``: smoothing, rate limit, clamping."""
-        prev = self._cmd if self._cmd is not None else self._anchor
+        prev = self._cmd
         if not self._post:
             self._cmd = raw  # read-only view of the model output
             return False, False
@@ -644,7 +643,7 @@ class ReactivePolicy:
     def _result(self, status: str, held: bool = False, updated: bool = False,
                 clamped: bool = False, rate_limited: bool = False, reason: str = "",
                 filled: int = 0, restarted: bool = False) -> StepResult:
-        if self._last is None and self._initial_clamped:
+        if self._last is None and self._initial_clamped and self._cmd is self.initial_command:
             clamped = True  # the initial command it carries was clamped to the limits
         return StepResult(self._cmd, status, self._started,
                           self._started and self._stream.model_frames < self.window, held,

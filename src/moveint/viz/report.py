@@ -85,7 +85,9 @@ def analyse_run(run: str | os.PathLike, split: str = "test",
     run = Path(run)
     predictor = load_predictor(run)
     cfg = predictor.config
-    key = (cfg.get("dataset"), split, str(registry.resolve_data_dir(cfg, data_dir)), source)
+    # keyed on the file too: two runs may share an own dataset's name but not its file
+    key = (cfg.get("dataset"), split, str(registry.resolve_data_dir(cfg, data_dir)),
+           source or registry.dataset_source(cfg))
     cache = _cache if _cache is not None else {}
     if key not in cache:
         cache[key] = load_split(cfg, split, data_dir, source)
