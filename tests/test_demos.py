@@ -367,3 +367,28 @@ def test_plot_and_report_read_a_moved_demonstrations_file(tmp_path, capsys):
     assert main(["report", str(run), "--dataset", str(moved), "--no-figures",
                  "--out", str(tmp_path / "r.html")]) == 0
     assert "push" in (tmp_path / "r.html").read_text() and (tmp_path / "p.png").stat().st_size > 0
+
+
+def test_report_scores_each_run_on_its_own_file_and_old_names_still_load(tmp_path):
+    import json
+
+    from moveint.datasets.safe_npz import load_npz
+    from moveint.viz.report import analyse_run
+
+    a = _save(tmp_path / "a" / "d.npz")
+    rng = np.random.default_rng(1)
+    b = save_demos(tmp_path / "b" / "d.npz", "my-demos", [(*_demo(i % 2, rng)[:2], i % 2) for i in range(6)],
+                   [(*_demo(i % 2, rng)[:2], i % 2) for i in range(2)], action_names=["left", "right"],
+                   human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    runs = [train(str(p), tmp_path / f"run{i}", config=TrainConfig(epochs=1), progress=False,
+                  tensorboard=False) for i, p in enumerate((a, b))]
+    cache: dict = {}
+    reps = [analyse_run(r, figures=False, _cache=cache) for r in runs]
+    assert [s.action for s in reps[1].result.scores] == ["left", "right"]
+    assert [s.mean for s in reps[1].result.scores] == [s.mean for s in evaluate(runs[1], save=False).scores]
+    # a file written before names were checked at save time still loads
+    arrays = dict(load_npz(str(a)))
+    meta = json.loads(str(arrays["__meta__"]))
+    arrays["__meta__"] = np.array(json.dumps({**meta, "name": "lab:v2"}))
+    np.savez(tmp_path / "old.npz", **arrays)
+    assert load(str(tmp_path / "old.npz")).name == "lab:v2"
