@@ -631,11 +631,19 @@ def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
     assert pol.step(frames[0], stamp=stamps[-1] + 1 / rate).frame == 60
     with pytest.raises(ObservationError, match="stamp=None after stamped frames"):
         pol.step(frames[0])
-    # the clock steps back by seconds: a new time base, the window restarts (not joined up)
+    # one stale frame (seconds old) is dropped; the stream goes on in step, not restarted
+    with pytest.raises(ObservationError, match="a stale frame, dropped"):
+        pol.step(frames[1], stamp=1.0)
+    r = pol.step(frames[1], stamp=stamps[-1] + 2 / rate)
+    assert r.frame == 61 and not r.restarted and r.status == "ok"
+    # the clock steps back by seconds: after 3 such frames a new time base, the window restarts
+    for k in range(2):
+        with pytest.raises(ObservationError, match="restarts after 3 such frames"):
+            pol.step(frames[k], stamp=k / rate)
     with pytest.warns(TimingWarning, match="the clock stepped back"):
-        r = pol.step(frames[1], stamp=0.0)
+        r = pol.step(frames[2], stamp=2 / rate)
     assert r.restarted and r.status == "warming_up"
-    assert pol.step(frames[2], stamp=1 / rate).status == "warming_up"
+    assert pol.step(frames[3], stamp=3 / rate).status == "warming_up"
     pol.reset()
     with pytest.raises(ObservationError, match="finite time"):
         pol.step(frames[0], stamp=float("nan"))
@@ -725,6 +733,9 @@ def test_stamps_that_do_not_fit_input_rate_are_named(tmp_path):
             except ObservationError:
                 errors += 1
     assert len(w) == 1 and 75 <= errors <= 80  # about every other frame (0.5 periods: ties)
+    pol.reset()  # every other frame dropped: not "pass input_rate=15" (below the model's 30 Hz)
+    with pytest.warns(TimingWarning, match="slower than the model's 30 Hz: are frames being dropped"):
+        [pol.step(f, stamp=2 * t / rate) for t, f in enumerate(arm_motion(40))]
     fast = ReactivePolicy.from_run(run, FAST[0], input_rate=2 * rate)  # told the right rate
     [fast.step(f, stamp=t / (2 * rate)) for t, f in enumerate(arm_motion(160))]  # no warning
     assert fast.timing_note is None
@@ -763,6 +774,11 @@ def test_glitch_frames_are_held_and_a_relocated_partner_restarts(tmp_path):
     assert not any(r.held for r in pol.run(spike))
     with pytest.raises(ConfigError, match="max_speed"):
         ReactivePolicy.from_run(run, FAST[0], max_speed=0)
+    # while waiting for the start, a glitch does not start the interaction
+    still = np.repeat(frames[:1], 30, axis=0)
+    still[10] += 1e3
+    waiting = ReactivePolicy.from_run(run, FAST[0], start_threshold=0.05).run(still)
+    assert waiting[10].reason == "jump" and not any(r.started for r in waiting)
 
 
 def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):

@@ -31,6 +31,7 @@ from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
 from moveint.errors import CheckpointError, ConfigError, MoveintWarning
 from moveint.runtime.conventions import (
+    SAME_RATE,
     ObservationError,
     RateConvention,
     parse_limits,
@@ -48,9 +49,13 @@ from moveint.runtime.plausibility import (
 from moveint.runtime.skeleton import BodyFrame, default_origin, skeleton_array
 
 BACKENDS = ("auto", "numba", "numpy", "torch", "onnx")
-CLOCK_GAIN = 0.05  # share of each stamp's offset from the nominal frame clock it follows (drift)
+CLOCK_GAIN = 0.05  # share of each stamp's offset from the frame clock that the clock follows
+STALE_FRAMES = 3  # frames in a row stamped before the previous frame: the clock stepped back
 RATE_FRAMES = 30  # stamped intervals per interaction whose median is compared with input_rate
-RATE_TOLERANCE = (0.9, 1.1)  # median interval / (1 / input_rate) outside this: TimingWarning
+# median interval * input_rate outside this: TimingWarning. Wide, because a median of 30
+# jittered intervals is only good to a few per cent; between about 2.5 % and 10 % off, the frame
+# clock slips now and then (a refused frame or a filled one) without a warning
+RATE_TOLERANCE = (0.9, 1.1)
 
 
 class TimingWarning(MoveintWarning):
@@ -358,8 +363,8 @@ class ReactivePolicy:
         self._last: np.ndarray | None = None  # the latest model output (read-only)
         self._held_reason = ""
         self._stamp: float | None = None  # the previous frame's capture time (step(stamp=))
-        self._clock: float | None = None  # nominal capture time of the previous frame's slot
         self._received: float | None = None  # the previous stamp given (also of a dropped frame)
+        self._stale = 0  # frames in a row stamped well before the previous frame
         self._intervals: list[float] | None = []  # stamped intervals for the rate check
         self.timing_note = None
         self.convention_note = None
@@ -436,10 +441,11 @@ class ReactivePolicy:
     def _catch_up(self, stamp: float | None) -> None:
         """Count the frames missed since the previous stamp (see ``step``) as missing.
 
-        Gaps are counted against a nominal clock that advances one period per frame and follows
-        the stamps by ``CLOCK_GAIN`` (a clock slightly off ``input_rate`` stays in step), not
-        against the previous stamp: a late frame followed by an early one is two frames, so
-        capture jitter up to almost half a period changes nothing.
+        Gaps are counted against a frame clock, not against the previous stamp, so capture
+        jitter averages out (a late frame followed by an early one is two frames): the clock
+        advances one period of ``input_rate`` per frame and follows each stamp by
+        ``CLOCK_GAIN``. A camera up to about 2.5 % off ``input_rate`` stays in step; more than
+        10 % off, ``_check_rate`` warns; in between the clock slips now and then.
         """
         if stamp is None:
             if self._stamp is not None:
@@ -453,27 +459,40 @@ class ReactivePolicy:
         if not math.isfinite(t):
             raise ObservationError(f"stamp={stamp!r}: must be a finite time in seconds")
         rate, gap = self.convention.input_rate, self.options.max_gap
-        if self._clock is None:
-            self._clock = self._stamp = self._received = t
+        if self._stamp is None:
+            self._stamp = self._received = t
+            self._new_clock(t)
             return
         self._check_rate(t - self._received)  # type: ignore[operator]
         self._received = t
-        slots = round((t - self._clock) * rate)  # frame periods since the previous frame's slot
-        if slots <= 0 and t > self._clock - (gap + 1) / rate:
-            raise ObservationError(
-                f"stamp {t!r} s is {1e3 * (t - self._stamp):.1f} ms after the previous "  # type: ignore[operator]
-                f"frame's {self._stamp!r} s, within half a frame period ({1e3 / rate:.1f} ms at "
-                f"input_rate {rate:g} Hz) of its slot or before it: a repeated or out-of-order "
-                "frame, or frames faster than input_rate. It was dropped (not counted as a "
-                "missing frame: its slot is taken)")
-        if slots <= 0:  # the clock stepped back by more than max_gap frames: a new time base
-            warnings.warn(f"{self.info.name}: stamp {t!r} s is {self._stamp - t:.4g} s before the "  # type: ignore[operator]
-                          f"previous frame's {self._stamp!r} s: the clock stepped back, so the "
-                          "window restarts on this frame (reset() at the start of every "
-                          "interaction avoids this)", TimingWarning, stacklevel=_caller())
+        period = 1.0 / rate
+        slots = round((t - self._clock) / period)  # frame periods since the previous frame
+        if slots <= 0:
+            if t >= self._stamp - (gap + 1) / rate:
+                self._stale = 0
+                raise ObservationError(
+                    f"stamp {t!r} s is {1e3 * (t - self._stamp):.1f} ms after the previous "
+                    f"frame's {self._stamp!r} s, within half a frame period ({1e3 / rate:.1f} ms "
+                    f"at input_rate {rate:g} Hz) of its slot or before it: a repeated or "
+                    "out-of-order frame, or frames faster than input_rate. It was dropped (not "
+                    "counted as a missing frame: its slot is taken)")
+            self._stale += 1
+            if self._stale < STALE_FRAMES:
+                raise ObservationError(
+                    f"stamp {t!r} s is {self._stamp - t:.4g} s before the previous frame's "
+                    f"{self._stamp!r} s: a stale frame, dropped. If the clock stepped back, the "
+                    f"window restarts after {STALE_FRAMES} such frames in a row")
+            # the clock stepped back (several frames agree): a new time base from here
+            warnings.warn(f"{self.info.name}: stamps are {self._stamp - t:.4g} s before the "
+                          f"previous frame's {self._stamp!r} s for {STALE_FRAMES} frames: the "
+                          "clock stepped back, so the window restarts on this frame (reset() at "
+                          "the start of every interaction avoids this)", TimingWarning,
+                          stacklevel=_caller())
             self._stream.interrupt()
-            self._clock = self._stamp = t
+            self._stamp = t
+            self._new_clock(t)
             return
+        self._stale = 0
         missed = slots - 1
         # past max_gap + 1 missed frames the window restarts anyway: no need to loop on
         counted = min(missed, gap + 1)
@@ -481,12 +500,15 @@ class ReactivePolicy:
             self._frame += 1
             self._missing("dropped (stamp)")
         self._frame += max(0, missed - counted)
-        if missed > gap:
-            self._clock = t  # the window restarts: a new time base
-        else:
-            self._clock += slots / rate
-            self._clock += CLOCK_GAIN * (t - self._clock)
         self._stamp = t
+        if missed > gap:
+            self._new_clock(t)  # the window restarts: a new time base
+        else:
+            self._clock += slots * period
+            self._clock += CLOCK_GAIN * (t - self._clock)
+
+    def _new_clock(self, t: float) -> None:
+        self._clock = t
 
     def _check_rate(self, interval: float) -> None:
         """Once per interaction: warn when the median of its first stamped intervals does not
@@ -498,12 +520,19 @@ class ReactivePolicy:
         if len(seen) < RATE_FRAMES:
             return
         self._intervals = None
-        median, rate = float(np.median(seen)), self.convention.input_rate
+        rate = self.convention.input_rate
+        median = float(np.median(seen))
         if RATE_TOLERANCE[0] <= median * rate <= RATE_TOLERANCE[1]:
             return
-        fix = (" Stamps must be seconds: divide milliseconds by 1e3, microseconds by 1e6, "
-               "nanoseconds by 1e9." if median * rate > 100 else
-               f" If the frames do come at {1 / median:.4g} Hz, pass input_rate={1 / median:.4g}.")
+        model = self.convention.model_rate
+        if median * rate > 100:
+            fix = (" Stamps must be seconds: divide milliseconds by 1e3, microseconds by 1e6, "
+                   "nanoseconds by 1e9.")
+        elif 1 / median < model * (1 - SAME_RATE):  # input_rate cannot be below the model's
+            fix = (f" {1 / median:.4g} Hz is slower than the model's {model:g} Hz: are frames "
+                   "being dropped before step(), or is the camera set to a lower rate?")
+        else:
+            fix = f" If the frames do come at {1 / median:.4g} Hz, pass input_rate={1 / median:.4g}."
         self.timing_note = (
             f"{self.info.name}: frames are stamped {median:.4g} s apart (median of the first "
             f"{RATE_FRAMES}), but input_rate is {rate:g} Hz ({1 / rate:.4g} s): gaps and "
@@ -543,7 +572,13 @@ class ReactivePolicy:
         if not self._started:  # start detection on joint displacements (frame-invariant)
             if self._ref is None:
                 self._ref, self._pre = motion.copy(), raw.copy()
+                self._pre_motion, self._pre_frame = self._ref, self._frame
                 return self._result("waiting")
+            # a glitch must not start the interaction: held like a missing frame
+            if max_joint_step(motion, self._pre_motion) > \
+                    self._max_jump * (self._frame - self._pre_frame):
+                return self._missing("jump")
+            self._pre_motion, self._pre_frame = motion.copy(), self._frame
             moved = np.sqrt(((motion - self._ref).reshape(-1, 3) ** 2).sum(-1)).max()
             if moved <= self.options.start_threshold:  # type: ignore[operator]
                 self._pre = raw.copy()
