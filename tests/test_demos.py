@@ -334,6 +334,19 @@ def test_millimetres_are_converted_or_refused_and_names_cannot_escape(tmp_path):
     for bad in ("../escape", "a/b", ".hidden"):
         with pytest.raises(DataError, match="cannot name a folder"):
             save_demos(tmp_path / "c.npz", bad, train_demos, test_demos, **kw)
+    # a file of the old writer: labelled mm, stored unconverted -> loads, with the fix named
+    import json
+
+    from moveint.datasets.safe_npz import load_npz
+    from moveint.errors import MoveintWarning
+
+    arrays = dict(load_npz(str(path)))
+    meta = json.loads(str(arrays["__meta__"]))
+    meta.pop("human_units_given")
+    arrays["__meta__"] = np.array(json.dumps({**meta, "human_units": "mm"}))
+    np.savez(tmp_path / "old.npz", **arrays)
+    with pytest.warns(MoveintWarning, match="stored unconverted"):
+        load(str(tmp_path / "old.npz"))
 
 
 def test_near_misses_of_a_demonstrations_path_get_a_hint(tmp_path, monkeypatch):

@@ -27,6 +27,7 @@ import json
 import math
 import numbers
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -37,7 +38,7 @@ from moveint.datasets.base import DatasetInfo, Trajectory
 from moveint.datasets.formats import check_trajectory
 from moveint.datasets.transforms import with_velocity
 from moveint.datasets.windowing import WINDOW
-from moveint.errors import DataError
+from moveint.errors import DataError, MoveintWarning
 
 FORMAT = "moveint-demos/1"
 SPLITS = ("train", "test")
@@ -64,6 +65,12 @@ def _raw_columns(meta: dict) -> tuple[int, int]:
 
 
 def _info(meta: dict, path: Path | None) -> DatasetInfo:
+    if meta.get("human_units") in ("mm", "cm"):  # written before save_demos converted them
+        warnings.warn(f"{path}: human positions are labelled {meta['human_units']!r} and stored "
+                      "unconverted (a file written before moveint converted them to metres); "
+                      "the runtime takes metres. Re-write it with save_demos(..., human_units="
+                      f"{meta['human_units']!r}) (or `moveint data from-csv --human-units "
+                      f"{meta['human_units']}`) to convert.", MoveintWarning, stacklevel=4)
     if meta["robot_kind"] == "joints":
         robot_layout = tuple(f"robot.{j}" for j in meta["robot_joints"])
         err = dict(error_groups=len(robot_layout), error_coords=1, error_scale=1.0,
