@@ -174,3 +174,18 @@ def test_evaluate_records_the_data_file_it_read(tmp_path, monkeypatch):
     assert saved["data"] == {"file": str(path), "sha256": sha, "published_sha256": NUISI_SHA}
     assert [a["trajectories"] for a in saved["actions"]] == [3, 3, 3, 2]  # the published counts
     assert "sha256" in result.paper_note() and PAPER_WAVE not in format_table(result)
+
+
+def test_tables_of_data_without_paper_values_have_no_column_of_dashes():
+    from moveint.evaluation.compare import Comparison, format_text
+    from moveint.evaluation.reproduce import format_summary, summarise
+
+    scores = [ActionScore("grasp", 0.1, 0.01, 40, 2), ActionScore("give", 0.2, 0.02, 40, 2)]
+    result = EvalResult("run", "my-demos", "test", "(rad)^2", scores)
+    for table in (format_table(result),
+                  format_summary("my-demos", "(rad)^2", [0], summarise([result])),
+                  format_text(Comparison("my-demos", "(rad)^2", [0], {"moveint": summarise([result])}, {}))):
+        assert "ours/paper" not in table and "orig. code" not in table and "[-]" not in table
+        assert not any(line.rstrip().endswith("-") for line in table.splitlines())
+        assert "grasp" in table and "0.100" in table
+    assert "ratio" in format_table(_result())  # the published file keeps its columns

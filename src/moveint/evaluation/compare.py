@@ -126,12 +126,13 @@ def _paper(c: Comparison, action: str, method: str) -> str:
 
 def format_text(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
+    shown = any(_paper_value(c, a, m) for a in actions for m in c.rows)  # else: no [-] column
     lines = [f"Table II, {c.dataset}; unit {c.unit}; test split; {_epochs(c)}mean ± std across "
-             f"seeds {' '.join(map(str, c.seeds))} of the per-seed means; [paper]"]
+             f"seeds {' '.join(map(str, c.seeds))} of the per-seed means" + ("; [paper]" if shown else "")]
     head = f"{'action':<20}" + "".join(f"{PAPER_NAMES.get(m, m):>34}" for m in c.rows)
     lines.append(head)
     for i, a in enumerate(actions):
-        cells = "".join(f"{_cell(rows[i]) + ' [' + _paper(c, a, m) + ']':>34}"
+        cells = "".join(f"{_cell(rows[i]) + (' [' + _paper(c, a, m) + ']' if shown else ''):>34}"
                         for m, rows in c.rows.items())
         lines.append(f"{a:<20}{cells}")
     for m, n in c.protocol().items():

@@ -96,10 +96,13 @@ def format_table(result: EvalResult) -> str:
     note = result.paper_note()
     lines = [f"{result.dataset} [{result.split}] {result.method}: Table II measure; unit "
              f"{result.unit}"]
-    if note:  # the columns would put non-comparable numbers side by side
+    # no paper columns where they would put non-comparable numbers side by side (note), or where
+    # the paper has no value at all (own data, synthetic: a column of dashes says nothing)
+    if note or not any(paper_value(result.dataset, s.action, result.method) for s in result.scores):
         lines.append(f"{'action':<20}{'ours mean ± std':>22}{'windows':>9}")
         lines += [f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{s.windows:>9}" for s in result.scores]
-        lines.append(note)
+        if note:
+            lines.append(note)
     else:
         lines.append(f"{'action':<20}{'ours mean ± std':>22}{'paper':>20}{'ratio':>8}{'windows':>9}")
         for s in result.scores:

@@ -102,6 +102,11 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
                    method: str = "moveint", note: str = "") -> str:
     head = (f"{dataset}: {method}, test split, seeds {' '.join(map(str, seeds))} - mean ± std "
             f"across seeds of the per-seed means; unit {unit}")
+    if all(r.paper is None and r.original is None for r in rows):  # own data, synthetic
+        lines = [head, f"{'action':<20}{'ours':>18}   per seed"]
+        lines += [f"{r.action:<20}{r.mean:>9.3f} ± {r.std:<6.3f}   "
+                  + " ".join(f"{v:.3f}" for v in r.per_seed) for r in rows]
+        return "\n".join([*lines, note] if note else lines)
     lines = [head, f"{'action':<20}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
                    f"{'orig. code':>12}{'ours/orig':>11}   per seed"]
     for r in rows:
