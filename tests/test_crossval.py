@@ -74,6 +74,7 @@ def test_cli_cross_validate_trains_the_setting_and_the_reference_and_prints_pair
     assert len(ratio_line) == 5 and all(float(v) > 0 for v in ratio_line)  # 4 actions + mean
     record = json.loads((study / "crossval.json").read_text())
     assert record["setting"] == {"lr": 1e-3} and record["against"] == str(ref)
+    assert record["dataset"] == "synthetic" and record["data_file"] is None  # the name, not a path
     assert record["paired_ratios"]["mean"] == pytest.approx(float(ratio_line[-1]), abs=5e-4)
     rows = [ln.split() for ln in out.splitlines() if ln[:1].isdigit()]
     assert [r[:2] for r in rows] == [["1", "0"], ["2", "0"]] * 2  # reference table, then study

@@ -218,8 +218,8 @@ def _cross_validate(args: argparse.Namespace) -> None:
               jobs=args.jobs)
     results = cross_validate(args.dataset, args.out,
                              config=dataclasses.replace(default, **study), **kw)
-    unit = mds.info(args.dataset).error_unit
-    record = {"dataset": args.dataset, "unit": unit, "setting": study,
+    info = mds.info(args.dataset)
+    record = {"dataset": info.name, "data_file": info.file, "unit": info.error_unit, "setting": study,
               "results": results_to_dict(results)}
     if args.against:
         # the reference: finished runs are re-used; missing ones are trained with the defaults
@@ -227,10 +227,10 @@ def _cross_validate(args: argparse.Namespace) -> None:
         ratios = paired_ratios(results, reference)
         record |= {"against": args.against, "reference": results_to_dict(reference),
                    "paired_ratios": ratios}
-        print(format_results(args.dataset, unit, reference) + "\n")
-        print(format_results(args.dataset, unit, results, ratios, args.against))
+        print(format_results(info.name, info.error_unit, reference) + "\n")
+        print(format_results(info.name, info.error_unit, results, ratios, args.against))
     else:
-        print(format_results(args.dataset, unit, results))
+        print(format_results(info.name, info.error_unit, results))
     ck.save_json(Path(args.out) / "crossval.json", record)
     print(f"saved {Path(args.out) / 'crossval.json'}")
 
