@@ -140,6 +140,8 @@ def test_layouts_become_arms():
     assert [j for j, _ in joints] == ["shoulder", "elbow", "wrist"]
     assert joints[2][1] == [6, 7, 8]  # positions, not velocities
     assert vdata.arm_chains(["shoulder", "elbow", "wrist"]) == [[0, 1, 2]]
+    # own data with a torso joint: the pelvis is not drawn as a link of the arm
+    assert vdata.arm_chains(["shoulder", "elbow", "wrist", "pelvis"]) == [[0, 1, 2], [3]]
     assert vdata.arm_chains(["LUArm", "LFArm", "LHand", "RUArm", "RFArm", "RHand"]) == [[0, 1, 2],
                                                                                       [3, 4, 5]]
 

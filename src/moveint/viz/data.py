@@ -150,17 +150,25 @@ def joint_columns(layout: tuple[str, ...]) -> list[tuple[str, list[int]]]:
     return [(j, [int(c) for c in cols]) for j, cols in joints.items() if None not in cols]
 
 
+_TORSO = ("pelvis", "hip", "spine", "torso", "neck", "head", "chest", "waist", "root", "base")
+
+
 def arm_chains(joints: list[str]) -> list[list[int]]:
     """Joints connected as arms: consecutive joints of one side (``L...``/``R...``) form a chain.
 
     ``shoulder, elbow, wrist`` is one chain; ``LUArm, LFArm, LHand, RUArm, RFArm, RHand`` two.
+    A torso joint (pelvis, hip, spine, neck, head, ...) is a point of its own, not part of an arm.
     """
     def side(j: str) -> str:
         return j[0] if len(j) > 1 and j[0] in "LR" and j[1].isupper() else ""
 
+    def body(j: str) -> bool:
+        return any(w in j.lower() for w in _TORSO)
+
     chains: list[list[int]] = []
     for i, j in enumerate(joints):
-        if chains and side(joints[chains[-1][-1]]) == side(j):
+        if chains and not body(j) and not body(joints[chains[-1][-1]]) \
+                and side(joints[chains[-1][-1]]) == side(j):
             chains[-1].append(i)
         else:
             chains.append([i])
