@@ -27,6 +27,8 @@ def _data_list(args: argparse.Namespace) -> None:
 
 
 def _data_info(args: argparse.Namespace) -> None:
+    import numpy as np
+
     from moveint.datasets import load
 
     first = None
@@ -35,7 +37,7 @@ def _data_info(args: argparse.Namespace) -> None:
         info = first = ds.info
         lengths = [t.length for t in ds]
         print(f"[{split}] {len(ds)} trajectories, {ds.num_windows()} windows, "
-              f"{min(lengths)}-{max(lengths)} frames (median {int(sorted(lengths)[len(lengths)//2])})")
+              f"{min(lengths)}-{max(lengths)} frames (median {float(np.median(lengths)):g})")
         print(f"  {'action':<20}{'trajectories':>13}{'windows':>9}{'frames':>12}")
         for a, row in ds.per_action().items():
             frames = f"{row['min_len']}-{row['max_len']}"
