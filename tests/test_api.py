@@ -46,3 +46,12 @@ def test_cli_output_into_a_closed_pipe_is_not_an_error():
     err = proc.stderr.read().decode()
     assert proc.wait() == 0, err
     assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+def test_cli_prints_moveint_warnings_like_its_errors():
+    from moveint.cli import _format_warning
+    from moveint.errors import DataChangedWarning
+
+    assert _format_warning(DataChangedWarning("file changed"), DataChangedWarning, "x.py", 3) == \
+        "moveint: warning: file changed\n"
+    assert "UserWarning" in _format_warning(UserWarning("other"), UserWarning, "x.py", 3)

@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from pathlib import Path
 
-from moveint.errors import ConfigError, MoveintError
+from moveint.errors import ConfigError, MoveintError, MoveintWarning
 
 DESCRIPTION = ("moveint: learn reactive human-robot interaction policies (MoVEInt and baselines), "
                "reproduce Table II, run a policy in a control loop. `moveint COMMAND --help` "
@@ -372,7 +373,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _format_warning(message, category, filename, lineno, line=None) -> str:  # noqa: ANN001
+    """moveint's own warnings read like its errors on the command line (no source line)."""
+    if issubclass(category, MoveintWarning):
+        return f"moveint: warning: {message}\n"
+    return _default_format(message, category, filename, lineno, line)
+
+
+_default_format = warnings.formatwarning
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.formatwarning = _format_warning
     args = build_parser().parse_args(argv)
     try:
         args.func(args)
