@@ -134,6 +134,22 @@ class InteractionDataset(Sequence[Trajectory]):
                                   [self.trajectories[i] for i in indices])
 
 
+MIN_TO_HOLD_OUT = 3  # trajectories of an action before a hold-out takes at least one of them
+
+
+def uncovered_actions(ds: InteractionDataset, held: InteractionDataset) -> list[str]:
+    """Names of ``ds``'s actions of which ``held`` (a hold-out of it) has no trajectory."""
+    kept = set(np.asarray(held.actions).tolist())
+    return [ds.info.action_names[a] for a in np.unique(ds.actions) if a not in kept]
+
+
+def hold_out_rule(ds: InteractionDataset) -> str:
+    """Why a hold-out of ``ds`` may miss an action: the rule and the counts, for messages."""
+    counts = np.bincount(ds.actions, minlength=len(ds.info.action_names)).tolist()
+    return (f"an action needs >= {MIN_TO_HOLD_OUT} training trajectories to give one; counts "
+            f"per action: {counts}")
+
+
 def split_validation(dataset: InteractionDataset, fraction: float = 0.15, seed: int = 0
                      ) -> tuple[InteractionDataset, InteractionDataset]:
     """Carve a validation split out of training trajectories, per action (stratified).
@@ -153,7 +169,7 @@ def split_validation(dataset: InteractionDataset, fraction: float = 0.15, seed: 
     for a in np.unique(actions):
         idx = np.flatnonzero(actions == a)
         n_val = int(round(fraction * len(idx)))
-        if len(idx) >= 3 and fraction > 0:
+        if len(idx) >= MIN_TO_HOLD_OUT and fraction > 0:
             n_val = max(n_val, 1)
         n_val = min(n_val, len(idx) - 1)
         chosen = set(rng.permutation(idx)[:n_val].tolist())

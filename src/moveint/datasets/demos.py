@@ -191,8 +191,8 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
             human, robot, action = demo
             h, r = _check_pair(human, robot, n_h, n_r, window, where)
             h = h * scale if scale != 1.0 else h
-            if np.abs(h).max() > MAX_POSITION:
-                raise DataError(f"{where}: a human position is {np.abs(h).max():.4g} m from the "
+            if (far := float(np.abs(h).max())) > MAX_POSITION:
+                raise DataError(f"{where}: a human position is {far:.4g} m from the "
                                 f"origin (more than {MAX_POSITION:g} m), read as {given}: are the "
                                 "positions millimetres or centimetres? Pass human_units='mm' / "
                                 "'cm' (--human-units) to convert them to metres")

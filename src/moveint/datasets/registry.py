@@ -246,12 +246,21 @@ def _check_same_data(config: dict, info_: DatasetInfo, run: str | os.PathLike) -
                 f"{run} was trained on '{was.name}' data described differently from "
                 f"{info_.file}: {'; '.join(diff)}. Its scores would be wrong or mislabelled; "
                 "pass the demonstrations file the run was trained on (--dataset PATH.npz).")
-    was_sha, now = data.get("sha256"), info_.sha256
-    if was_sha and now and was_sha != now:
-        warnings.warn(f"{run} was trained on {data.get('file')} with sha256 {was_sha[:12]}…; the "
-                      f"file read now ({info_.file}) has sha256 {now[:12]}…: it changed since, so "
-                      "these results are for other data than the run was trained on.",
-                      DataChangedWarning, stacklevel=3)
+    changed = data_change(config, info_)
+    if changed:
+        warnings.warn(f"{run} {changed}: it changed since, so these results are for other data "
+                      "than the run was trained on.", DataChangedWarning, stacklevel=3)
+
+
+def data_change(config: dict, info_: DatasetInfo) -> str:
+    """How the data file read now (``info_``) differs from the one a run (``config``) was
+    trained on, by sha256, for a message ("" when the same, or either is not known)."""
+    data = config.get("data") or {}
+    was, now = data.get("sha256"), info_.sha256
+    if not (was and now and was != now):
+        return ""
+    return (f"was trained on {data.get('file')} with sha256 {was[:12]}…, but the data file read "
+            f"now ({info_.file}) has sha256 {now[:12]}…")
 
 
 def resolve_data_dir(config: dict, data_dir: str | os.PathLike | None

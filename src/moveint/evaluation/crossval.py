@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from moveint.datasets import InteractionDataset, load, split_validation
+from moveint.datasets import InteractionDataset, hold_out_rule, load, split_validation, uncovered_actions
 from moveint.errors import ConfigError
 from moveint.evaluation.evaluate import score
 from moveint.evaluation.measure import ActionScore
@@ -66,16 +66,13 @@ def cross_validate(dataset: str, out_root: str | os.PathLike, *,
     ds = load(dataset, "train", data_dir)
     config = config or TrainConfig()
     splits = {fold: held_out_fold(ds, fold, fraction) for fold in folds}
-    counts = np.bincount(ds.actions, minlength=len(ds.info.action_names))
     for fold, (_, held) in splits.items():  # a fold must score every action (else NaN / a mean
-        seen = set(held.actions.tolist())    # over some actions only)
-        missing = [n for a, n in enumerate(ds.info.action_names) if counts[a] and a not in seen]
+        missing = uncovered_actions(ds, held)  # over some actions only)
         if missing:
             raise ConfigError(
                 f"'{ds.name}': fold {fold} holds out no trajectory of {missing} (a {fraction:g} "
-                "hold-out needs >= 3 training trajectories per action; counts: "
-                f"{dict(zip(ds.info.action_names, counts.tolist(), strict=True))}). "
-                "Cross-validation cannot score those actions; record more demonstrations.")
+                f"hold-out: {hold_out_rule(ds)}). Cross-validation cannot score those actions; "
+                "record more demonstrations.")
     keys = [(fold, seed) for fold in folds for seed in seeds]
     calls = [(splits[f][0], Path(out_root) / f"fold{f}-seed{s}", model,
               dataclasses.replace(config, seed=s)) for f, s in keys]

@@ -176,9 +176,7 @@ class PolicyOptions:
                               "(0 = off)")
         if self.max_delta is not None:
             try:
-                if isinstance(self.max_delta, str):
-                    raise TypeError
-                md = np.asarray(self.max_delta, dtype=np.float64)
+                md = _floats(self.max_delta)
             except (TypeError, ValueError):
                 md = np.full(1, np.nan)
             # 0 would freeze the command; +inf lifts the limit for that joint
@@ -208,6 +206,13 @@ def _caller() -> int:
     while frame is not None and frame.f_code.co_filename.startswith(here):
         frame, level = frame.f_back, level + 1
     return level
+
+
+def _floats(v: object) -> np.ndarray:
+    """``v`` as a float64 array; a string is refused (numpy would parse "0.1")."""
+    if isinstance(v, str):
+        raise TypeError(f"{v!r} is a string")
+    return np.asarray(v, dtype=np.float64)
 
 
 def _finite(v: object) -> bool:
@@ -290,7 +295,6 @@ class ReactivePolicy:
         self._max_jump = (math.inf if opts.max_speed is None else
                           opts.max_speed / self.convention.input_rate)
         self._cmd: np.ndarray | None = None  # the command sent (held), read-only
-        self.timing_note: str | None = None  # set when the stamps do not fit input_rate
         self._h0 = np.zeros(model.hidden_size)
         self._h0.flags.writeable = False
         d, self.num_components = info.target_dim, int(model_cfg["num_components"])
@@ -366,7 +370,7 @@ class ReactivePolicy:
         self._received: float | None = None  # the previous stamp given (also of a dropped frame)
         self._stale = 0  # frames in a row stamped well before the previous frame
         self._intervals: list[float] | None = []  # stamped intervals for the rate check
-        self.timing_note = None
+        self.timing_note: str | None = None  # set when the stamps do not fit input_rate
         self.convention_note = None
         check = self.options.check_convention and self.observation_stats is not None
         self._seen: list[np.ndarray] | None = [] if check else None  # frames for the check
@@ -461,7 +465,7 @@ class ReactivePolicy:
         rate, gap = self.convention.input_rate, self.options.max_gap
         if self._stamp is None:
             self._stamp = self._received = t
-            self._new_clock(t)
+            self._clock = t
             return
         self._check_rate(t - self._received)  # type: ignore[operator]
         self._received = t
@@ -490,7 +494,7 @@ class ReactivePolicy:
                           stacklevel=_caller())
             self._stream.interrupt()
             self._stamp = t
-            self._new_clock(t)
+            self._clock = t
             return
         self._stale = 0
         missed = slots - 1
@@ -502,13 +506,10 @@ class ReactivePolicy:
         self._frame += max(0, missed - counted)
         self._stamp = t
         if missed > gap:
-            self._new_clock(t)  # the window restarts: a new time base
+            self._clock = t  # the window restarts: a new time base
         else:
             self._clock += slots * period
             self._clock += CLOCK_GAIN * (t - self._clock)
-
-    def _new_clock(self, t: float) -> None:
-        self._clock = t
 
     def _check_rate(self, interval: float) -> None:
         """Once per interaction: warn when the median of its first stamped intervals does not
@@ -553,9 +554,7 @@ class ReactivePolicy:
     def _vector(self, v: float | Sequence[float], what: str, scalar_ok: bool = False
                 ) -> np.ndarray:
         try:
-            if isinstance(v, str):
-                raise TypeError
-            a = np.asarray(v, dtype=np.float64).reshape(-1)
+            a = _floats(v).reshape(-1)
         except (TypeError, ValueError):
             raise ConfigError(f"{what}={v!r}: must be numbers, {self.frame_dim} in the order "
                               f"{', '.join(self.robot_layout)}") from None
@@ -579,7 +578,7 @@ class ReactivePolicy:
                     self._max_jump * (self._frame - self._pre_frame):
                 return self._missing("jump")
             self._pre_motion, self._pre_frame = motion.copy(), self._frame
-            moved = np.sqrt(((motion - self._ref).reshape(-1, 3) ** 2).sum(-1)).max()
+            moved = max_joint_step(motion, self._ref)
             if moved <= self.options.start_threshold:  # type: ignore[operator]
                 self._pre = raw.copy()
                 return self._result("waiting")
@@ -678,7 +677,7 @@ class ReactivePolicy:
     def _result(self, status: str, held: bool = False, updated: bool = False,
                 clamped: bool = False, rate_limited: bool = False, reason: str = "",
                 filled: int = 0, restarted: bool = False) -> StepResult:
-        if self._last is None and self._initial_clamped and self._cmd is self.initial_command:
+        if self._initial_clamped and self._cmd is self.initial_command:  # nothing predicted yet
             clamped = True  # the initial command it carries was clamped to the limits
         return StepResult(self._cmd, status, self._started,
                           self._started and self._stream.model_frames < self.window, held,

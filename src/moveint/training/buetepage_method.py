@@ -27,7 +27,6 @@ import hashlib
 import json
 import math
 import os
-import platform
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -37,7 +36,6 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
 from moveint.datasets.windowing import num_windows
 from moveint.errors import CheckpointError, ConfigError, TrainingDivergedError
@@ -457,8 +455,7 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
             "deviation": _deviation(info, sc),
             "data": data_record(info),
             "splits": {"fit": [t.index for t in fit_ds], "val": [t.index for t in val_ds]},
-            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
-                         "python": platform.python_version()}}
+            "versions": ck.versions()}
         ck.save_json(run / ck.CONFIG, config)
         (run / ck.HISTORY).unlink(missing_ok=True)
         (run / ck.STATE).unlink(missing_ok=True)

@@ -22,6 +22,7 @@ from typing import Any, TypeVar
 import torch
 from safetensors.torch import load_file, save_file
 
+from moveint.datasets.registry import data_change
 from moveint.errors import CheckpointError
 
 CONFIG = "config.json"
@@ -166,15 +167,43 @@ def existing_run(run: str | os.PathLike, method: str, info: Any, resume: bool
         raise CheckpointError(f"{run} holds a '{saved.get('method', 'moveint')}' run on "
                               f"'{saved.get('dataset')}', not {method} on '{info.name}'; use a "
                               "new --out directory")
-    data = saved.get("data") or {}
-    was, now = data.get("sha256"), getattr(info, "sha256", None)
-    if was and now and was != now:
+    changed = data_change(saved, info)
+    if changed:
         raise CheckpointError(
-            f"{run} was trained on {data.get('file')} with sha256 {was[:12]}…, but the data "
-            f"file read now ({info.file}) has sha256 {now[:12]}…: the file was changed or "
-            "replaced since. Continuing or re-using the run would mix the two; train into a new "
-            "--out directory, or restore the file the run was trained on.")
+            f"{run} {changed}: the file was changed or replaced since. Continuing or re-using "
+            "the run would mix the two; train into a new --out directory, or restore the file "
+            "the run was trained on.")
     return saved
+
+
+def versions() -> dict[str, str]:
+    """What a run records next to its weights: numerics depend on these builds and the CPU,
+    so a fixed seed repeats bit for bit only where they are the same (docs/reproduction.md)."""
+    import platform
+
+    import numpy as np
+
+    import moveint
+
+    try:
+        import numba
+        nb = numba.__version__
+    except ImportError:
+        nb = "not installed"
+    return {"moveint": moveint.__version__, "torch": torch.__version__, "numpy": np.__version__,
+            "numba": nb, "python": platform.python_version(), "cpu": _cpu_name()}
+
+
+def _cpu_name() -> str:
+    import platform
+
+    try:  # Linux: the model name; elsewhere what platform knows
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def check_settings(run: str | os.PathLike, saved: dict[str, Any], asked: dict[str, Any],

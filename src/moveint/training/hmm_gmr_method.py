@@ -15,15 +15,21 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-import moveint
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
+from moveint.datasets import (
+    DatasetInfo,
+    InteractionDataset,
+    Trajectory,
+    data_record,
+    hold_out_rule,
+    load,
+    split_validation,
+)
 from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
@@ -94,19 +100,16 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
     if not len(val) and grid > 1:  # before fitting the grid: nothing could select among it
         raise ConfigError(
             f"'{ds.name}': HMM-GMR picks (K, n0) from a grid of {grid} on the validation split, "
-            f"but val_fraction {train['val_fraction']} holds out no trajectory (an action needs "
-            ">= 3 training trajectories to give one; counts per action: "
-            f"{np.bincount(ds.actions).tolist()}). Record more demonstrations, or give one "
-            "grid point (states=[K], shrinkage=[n0]).")
+            f"but val_fraction {train['val_fraction']} holds out no trajectory "
+            f"({hold_out_rule(ds)}). Record more demonstrations, or give one grid point "
+            "(states=[K], shrinkage=[n0]).")
     base = dict(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim, dataset=ds.name,
                 window=ds.info.window, **model_kw)
     config = {"method": "hmm-gmr", "dataset": ds.name,
               "dims": [ds.info.input_dim, ds.info.target_dim], "train": train,
               "data": data_record(ds.info),
               "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
-              "deviation": "", "versions": {"moveint": moveint.__version__,
-                                            "numpy": np.__version__,
-                                            "python": platform.python_version()}}
+              "deviation": "", "versions": ck.versions()}
     run.mkdir(parents=True, exist_ok=True)
     if not (run / ck.CONFIG).exists():
         ck.save_json(run / ck.CONFIG, config)
@@ -132,13 +135,13 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
             if progress:
                 print(f"  hmm-gmr {ds.name}: K={k:<3} n0={n0:<6g} val={row['val_error']:.4g} "
                       f"({row['seconds']:.0f} s)", flush=True)
-    # without a validation split the grid has one point (checked above): nothing to select
-    finite = [r for r in done.values() if np.isfinite(r["val_error"]) or not len(val)]
+    finite = [r for r in done.values() if np.isfinite(r["val_error"])]
+    if not len(val):  # one grid point (checked above): nothing to select, its error is NaN
+        finite = list(done.values())
     if not finite:
         raise ConfigError(f"{run}: every (K, n0) of the grid gave a non-finite validation error "
                           f"on '{ds.name}'; try fewer states or more shrinkage (states=, shrinkage=)")
-    best = min(finite, key=lambda r: (r["val_error"] if len(val) else 0.0, r["num_states"],
-                                      r["shrinkage"]))
+    best = min(finite, key=lambda r: (r["val_error"], r["num_states"], r["shrinkage"]))
     cfg = H.HMMGMRConfig(num_states=best["num_states"], shrinkage=best["shrinkage"], **base)
     t0 = time.perf_counter()
     model = H.fit(_joint(ds), cfg, seed)  # refit on all training trajectories

@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import json
 import os
-import platform
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,7 +43,6 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-import moveint
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
 from moveint.datasets.registry import info as dataset_info
 from moveint.datasets.registry import name_of as dataset_name_of
@@ -157,8 +155,7 @@ def _base_config(ds: InteractionDataset, cfg: M.MILDConfig, tr: MILDTrain,
             "stage": cfg.stage, "model": cfg.to_dict(), "train": tr.to_dict(),
             "data": data_record(ds.info),
             "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
-            "versions": {"moveint": moveint.__version__, "torch": torch.__version__,
-                         "numpy": np.__version__, "python": platform.python_version()}}
+            "versions": ck.versions()}
 
 
 def _split(ds: InteractionDataset, tr: MILDTrain) -> tuple[InteractionDataset, InteractionDataset]:

@@ -12,7 +12,6 @@ import dataclasses
 import json
 import math
 import os
-import platform
 import time
 import warnings
 from dataclasses import dataclass
@@ -22,9 +21,15 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-import moveint
 from moveint import activations as acts
-from moveint.datasets import InteractionDataset, data_record, load, split_validation
+from moveint.datasets import (
+    InteractionDataset,
+    data_record,
+    hold_out_rule,
+    load,
+    split_validation,
+    uncovered_actions,
+)
 from moveint.errors import CheckpointError, ConfigError, MoveintWarning, TrainingDivergedError
 from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
@@ -199,41 +204,16 @@ class _Log:
             self._w.close()
 
 
-def _versions() -> dict[str, str]:
-    try:
-        import numba
-        nb = numba.__version__
-    except ImportError:
-        nb = "not installed"
-    return {"moveint": moveint.__version__, "torch": torch.__version__, "numpy": np.__version__,
-            "numba": nb, "python": platform.python_version(),
-            "cpu": _cpu_name()}
-
-
-def _cpu_name() -> str:
-    try:  # Linux: the model name; elsewhere what platform knows
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _warn_thin_validation(ds: InteractionDataset, val: InteractionDataset, fraction: float) -> None:
     """Say when model selection has nothing (or not every action) to select on."""
-    names = ds.info.action_names
-    counts = np.bincount(ds.actions, minlength=len(names))
-    missing = [names[a] for a in np.unique(ds.actions) if a not in set(val.actions.tolist())]
+    missing = uncovered_actions(ds, val)
     if not missing:
         return
     what = ("no trajectory at all: no model selection, the last epoch is kept" if not len(val)
             else f"none of {missing}: the checkpoint is selected on the other actions only")
-    warnings.warn(f"'{ds.name}': val_fraction {fraction} holds out {what} (an action needs >= 3 "
-                  f"training trajectories to give one; counts per action: "
-                  f"{dict(zip(names, counts.tolist(), strict=True))}). Record more "
-                  "demonstrations, or pass --val-fraction 0 to train on all of them knowingly.",
-                  MoveintWarning, stacklevel=3)
+    warnings.warn(f"'{ds.name}': val_fraction {fraction} holds out {what} ({hold_out_rule(ds)}). "
+                  "Record more demonstrations, or pass --val-fraction 0 to train on all of them "
+                  "knowingly.", MoveintWarning, stacklevel=3)
 
 
 def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
@@ -272,9 +252,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     fit, val = split_validation(ds, config.val_fraction, config.val_seed)
     if len(val) == 0 and (config.patience is not None or config.refit):
         raise ConfigError(
-            f"'{ds.name}': val_fraction {config.val_fraction} holds out no trajectory (an action "
-            f"needs >= 3 training trajectories to give one; counts per action: "
-            f"{np.bincount(ds.actions).tolist()}), so patience / refit have nothing to select on. "
+            f"'{ds.name}': val_fraction {config.val_fraction} holds out no trajectory "
+            f"({hold_out_rule(ds)}), so patience / refit have nothing to select on. "
             "Drop them, or record more demonstrations.")
     if config.val_fraction > 0:
         _warn_thin_validation(ds, val, config.val_fraction)
@@ -293,9 +272,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             "train": config.to_dict(), "data": data_record(ds.info),
             "observation_stats": ds.position_stats(),  # training split only (runtime checks)
             **({"initialised_from": init_record} if init_record else {}),
-            # numerics depend on these builds (and the CPU): a fixed seed repeats bit for bit
-            # only where they are the same (docs/reproduction.md)
-            "versions": _versions()})
+            "versions": ck.versions()})
         (run / ck.HISTORY).unlink(missing_ok=True)
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,

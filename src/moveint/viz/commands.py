@@ -31,10 +31,10 @@ def _plot(args: argparse.Namespace) -> None:
 
     ds = None
     if args.dataset is not None:  # read the run's data from elsewhere (e.g. a moved .npz)
-        from moveint.training.methods import load_predictor
+        from moveint.training import checkpoint as ck
         from moveint.viz.data import load_split
 
-        ds = load_split(load_predictor(args.run_dir).config, args.split, args.data_dir,
+        ds = load_split(ck.load_json(Path(args.run_dir) / ck.CONFIG), args.split, args.data_dir,
                         args.dataset)
     suffix = ".gif" if args.animate else ".png"
     out = Path(args.out) if args.out else _default_out(args.run_dir, args.split, args.trajectory, suffix)
