@@ -189,3 +189,19 @@ def test_tables_of_data_without_paper_values_have_no_column_of_dashes():
         assert not any(line.rstrip().endswith("-") for line in table.splitlines())
         assert "grasp" in table and "0.100" in table
     assert "ratio" in format_table(_result())  # the published file keeps its columns
+
+
+def test_own_action_names_of_any_script_or_length_keep_the_columns_aligned():
+    from moveint.evaluation.columns import cells
+    from moveint.evaluation.reproduce import SeedSummary, format_summary
+
+    names = ("wave", "握手", "👋 wave", "a-very-long-own-action-name-for-a-lab", "cafe\u0301")
+    scores = [ActionScore(a, 0.05, 0.01, 100, 3) for a in names]
+    table = format_table(EvalResult("run", "my-demos", "test", "rad^2", scores))
+    summary = format_summary("my-demos", "rad^2", [0], [SeedSummary(a, 0.05, 0.0, [0.05], None, None)
+                                                        for a in names])
+    for text in (table, summary):
+        rows = text.splitlines()[2:2 + len(names)]  # one row per action, after the header row
+        starts = {cells(r[:r.index("0.050")]) for r in rows}
+        assert len(starts) == 1, text  # every number starts in the same terminal cell
+    assert cells("握手") == 4 and cells("cafe\u0301") == 4

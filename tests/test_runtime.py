@@ -348,6 +348,13 @@ def test_wrong_length_observation_names_the_layout(tmp_path):
     assert "human.wrist.z" in str(exc.value) and isinstance(exc.value, MoveintError)
     with pytest.raises(ObservationError, match="not numeric"):
         policy.step(["a"] * 9)
+    # text that numpy would parse, and booleans numpy would read as 1.0, are not positions
+    for bad in (["0.1"] * 9, np.array(["0.1"] * 9), [True] * 9, np.array([0.1] * 8 + ["0.1"], object)):
+        with pytest.raises(ObservationError, match="not numeric"):
+            policy.step(bad)
+    with pytest.raises(ObservationError, match="numbers"):
+        policy.step_skeleton({"right_shoulder": ["0.1", "0", "0"], "right_elbow": [0, 0, 0.2],
+                              "right_wrist": [0, 0, 0.4], "left_shoulder": [0.3, 0, 0]})
     with pytest.raises(ObservationError, match="metres"):
         policy.step(np.full(9, 250.0))  # millimetres
     assert policy.step(np.zeros((3, 3))).status == "warming_up"  # (joints, xyz) is accepted

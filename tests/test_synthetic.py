@@ -119,3 +119,11 @@ def test_partner_is_predictable_from_the_leaders_recent_past(
     assert ridge < 0.3 * constant
     # Holding the leader's last pose ignores the lag and the partner's own arm: far worse.
     assert ridge < 0.5 * copy_last
+
+
+def test_unit_names_the_measure_not_the_papers_label() -> None:
+    from moveint.datasets import registry
+
+    # the "(paper's 'cm')" gloss belongs to nuisi-hhi, whose Table II column the paper labels cm
+    assert registry.info("synthetic").error_unit == "x100 (m^2)"
+    assert registry.info("nuisi-hhi").error_unit == "x100 (paper's 'cm')"

@@ -210,6 +210,9 @@ def test_hmm_baselines_show_state_probabilities_not_mixture_components(syn_run):
 def test_bad_trajectory_index_is_a_clear_error(syn_run):
     with pytest.raises(DataError, match="has 12 trajectories"):
         viz.plot_trajectory(syn_run, trajectory=99)
+    # no Python negative indexing: `plot -k -1` would be saved as "...test-1.png"
+    with pytest.raises(DataError, match="there is no trajectory -1"):
+        viz.plot_trajectory(syn_run, trajectory=-1)
 
 
 def test_animation_synthetic(syn_run, tmp_path):
@@ -344,7 +347,7 @@ def test_report_unit_is_not_nested_in_parentheses(syn_run, tmp_path_factory, tmp
     other = _run(tmp_path_factory, "synthetic", seed=1, refit=True)
     text = html.unescape(viz.write_report([syn_run, other], tmp_path / "r.html", dpi=DPI,
                                           figures=False).read_text())
-    assert "unit x100 (paper's 'cm')" in text
+    assert "unit x100 (m^2)" in text
     assert "(x100 (" not in text
 
 

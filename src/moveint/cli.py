@@ -31,6 +31,7 @@ def _data_info(args: argparse.Namespace) -> None:
     import numpy as np
 
     from moveint.datasets import load
+    from moveint.evaluation.columns import label_width, left
 
     first = None
     for split in ("train", "test"):
@@ -39,10 +40,11 @@ def _data_info(args: argparse.Namespace) -> None:
         lengths = [t.length for t in ds]
         print(f"[{split}] {len(ds)} trajectories, {ds.num_windows()} windows, "
               f"{min(lengths)}-{max(lengths)} frames (median {float(np.median(lengths)):g})")
-        print(f"  {'action':<20}{'trajectories':>13}{'windows':>9}{'frames':>12}")
+        n = label_width((f"{a} {name}" for a, name in enumerate(info.action_names)))
+        print(f"  {left('action', n)}{'trajectories':>13}{'windows':>9}{'frames':>12}")
         for a, row in ds.per_action().items():
             frames = f"{row['min_len']}-{row['max_len']}"
-            print(f"  {a} {info.action_names[a]:<18}{row['trajectories']:>13}{row['windows']:>9}"
+            print(f"  {left(f'{a} {info.action_names[a]}', n)}{row['trajectories']:>13}{row['windows']:>9}"
                   f"{frames:>12}")
     assert first is not None
     info = first

@@ -132,7 +132,8 @@ def _synthetic_info() -> DatasetInfo:
                        action_names=tuple(synthetic.ACTION_NAMES),
                        sample_rate=synthetic.SAMPLE_RATE, source_rate=synthetic.SAMPLE_RATE,
                        human_layout=HUMAN, robot_layout=PARTNER, source="moveint.datasets."
-                       "synthetic.generate(seed=0)", **_COMMON, **_cartesian())
+                       "synthetic.generate(seed=0)", **_COMMON,
+                       **{**_cartesian(), "error_unit": "x100 (m^2)"})  # the paper has no 'cm' here
 
 
 REGISTRY: dict[str, DatasetSpec] = {s.info.name: s for s in _SPECS}

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from moveint.datasets import info as dataset_info
 from moveint.errors import ConfigError, MoveintError
+from moveint.evaluation.columns import label_width, left, right
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, reproduce
 from moveint.training.methods import method_names
@@ -129,12 +130,13 @@ def format_text(c: Comparison) -> str:
     shown = any(_paper_value(c, a, m) for a in actions for m in c.rows)  # else: no [-] column
     lines = [f"Table II, {c.dataset}; unit {c.unit}; test split; {_epochs(c)}mean ± std across "
              f"seeds {' '.join(map(str, c.seeds))} of the per-seed means" + ("; [paper]" if shown else "")]
-    head = f"{'action':<20}" + "".join(f"{PAPER_NAMES.get(m, m):>34}" for m in c.rows)
+    n = label_width(actions)
+    head = left("action", n) + "".join(right(PAPER_NAMES.get(m, m), 34) for m in c.rows)
     lines.append(head)
     for i, a in enumerate(actions):
         cells = "".join(f"{_cell(rows[i]) + (' [' + _paper(c, a, m) + ']' if shown else ''):>34}"
                         for m, rows in c.rows.items())
-        lines.append(f"{a:<20}{cells}")
+        lines.append(left(a, n) + cells)
     for m, n in c.protocol().items():
         lines.append(f"given ({m}): {n}")
     for m, n in c.notes.items():

@@ -21,6 +21,7 @@ import numpy as np
 
 from moveint.datasets import InteractionDataset, hold_out_rule, load, split_validation, uncovered_actions
 from moveint.errors import ConfigError
+from moveint.evaluation.columns import cells, right
 from moveint.evaluation.evaluate import score
 from moveint.evaluation.measure import ActionScore
 from moveint.models.moveint import MoVEIntConfig
@@ -110,14 +111,14 @@ def format_results(dataset: str, unit: str, results: list[FoldResult],
                    ratios: dict[str, float] | None = None, against: str = "") -> str:
     """Per-(fold, seed) held-out means per action; with ``ratios``, the paired ratio line."""
     names = [s.action for s in results[0].scores] + ["mean"]
-    width = [max(10, len(a) + 2) for a in names]
+    width = [max(10, cells(a) + 2) for a in names]
 
     def row(head: str, values: list[float], digits: int) -> str:
         return head + "".join(f"{v:>{n}.{digits}f}" for v, n in zip(values, width, strict=True))
 
     lines = [f"cross-validation on {dataset}'s training trajectories (the test split is not read); "
              f"Table II measure on each held-out fold ({unit})",
-             f"{'fold':<6}{'seed':<6}" + "".join(f"{a:>{n}}" for a, n in zip(names, width, strict=True))]
+             f"{'fold':<6}{'seed':<6}" + "".join(right(a, n) for a, n in zip(names, width, strict=True))]
     lines += [row(f"{r.fold:<6}{r.seed:<6}", [s.mean for s in r.scores] + [r.mean], 4)
               for r in results]
     if ratios is not None:

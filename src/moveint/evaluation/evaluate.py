@@ -12,6 +12,7 @@ import numpy as np
 
 from moveint.datasets import InteractionDataset, load_for_run
 from moveint.errors import CheckpointError
+from moveint.evaluation.columns import label_width, left
 from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
 from moveint.evaluation.paper import paper_note, paper_value, published_sha256
 from moveint.training import checkpoint as ck
@@ -98,18 +99,20 @@ def format_table(result: EvalResult) -> str:
              f"{result.unit}"]
     # no paper columns where they would put non-comparable numbers side by side (note), or where
     # the paper has no value at all (own data, synthetic: a column of dashes says nothing)
+    n = label_width(s.action for s in result.scores)
     if note or not any(paper_value(result.dataset, s.action, result.method) for s in result.scores):
-        lines.append(f"{'action':<20}{'ours mean ± std':>22}{'windows':>9}")
-        lines += [f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{s.windows:>9}" for s in result.scores]
+        lines.append(f"{left('action', n)}{'ours mean ± std':>22}{'windows':>9}")
+        lines += [f"{left(s.action, n)}{s.mean:>12.3f} ± {s.std:<7.3f}{s.windows:>9}"
+                  for s in result.scores]
         if note:
             lines.append(note)
     else:
-        lines.append(f"{'action':<20}{'ours mean ± std':>22}{'paper':>20}{'ratio':>8}{'windows':>9}")
+        lines.append(f"{left('action', n)}{'ours mean ± std':>22}{'paper':>20}{'ratio':>8}{'windows':>9}")
         for s in result.scores:
             p = paper_value(result.dataset, s.action, result.method)
             paper = f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
             ratio = f"{s.mean / p[0]:.2f}" if p else "-"
-            lines.append(f"{s.action:<20}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
+            lines.append(f"{left(s.action, n)}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
                          f"{s.windows:>9}")
     if result.deviation:
         lines.append(f"deviation from the published setup: {result.deviation}")

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from moveint.datasets import name_of
+from moveint.evaluation.columns import label_width, left
 from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
@@ -102,12 +103,13 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
                    method: str = "moveint", note: str = "") -> str:
     head = (f"{dataset}: {method}, test split, seeds {' '.join(map(str, seeds))} - mean ± std "
             f"across seeds of the per-seed means; unit {unit}")
+    n = label_width(r.action for r in rows)
     if all(r.paper is None and r.original is None for r in rows):  # own data, synthetic
-        lines = [head, f"{'action':<20}{'ours':>18}   per seed"]
-        lines += [f"{r.action:<20}{r.mean:>9.3f} ± {r.std:<6.3f}   "
+        lines = [head, f"{left('action', n)}{'ours':>18}   per seed"]
+        lines += [f"{left(r.action, n)}{r.mean:>9.3f} ± {r.std:<6.3f}   "
                   + " ".join(f"{v:.3f}" for v in r.per_seed) for r in rows]
         return "\n".join([*lines, note] if note else lines)
-    lines = [head, f"{'action':<20}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
+    lines = [head, f"{left('action', n)}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
                    f"{'orig. code':>12}{'ours/orig':>11}   per seed"]
     for r in rows:
         paper = f"{r.paper:.3f}" if r.paper is not None else "-"
@@ -115,7 +117,7 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
         orig = f"{r.original:.3f}" if r.original is not None else "-"
         oratio = f"{r.mean / r.original:.2f}" if r.original else "-"
         seeds_s = " ".join(f"{v:.3f}" for v in r.per_seed)
-        lines.append(f"{r.action:<20}{r.mean:>9.3f} ± {r.std:<6.3f}{paper:>9}{ratio:>12}"
+        lines.append(f"{left(r.action, n)}{r.mean:>9.3f} ± {r.std:<6.3f}{paper:>9}{ratio:>12}"
                      f"{orig:>12}{oratio:>11}   {seeds_s}")
     if note:
         lines.append(note)

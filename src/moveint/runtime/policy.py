@@ -46,7 +46,7 @@ from moveint.runtime.plausibility import (
     convention_mismatch,
     usable_stats,
 )
-from moveint.runtime.skeleton import BodyFrame, default_origin, skeleton_array
+from moveint.runtime.skeleton import BodyFrame, default_origin, numbers, skeleton_array
 
 BACKENDS = ("auto", "numba", "numpy", "torch", "onnx")
 CLOCK_GAIN = 0.05  # share of each stamp's offset from the frame clock that the clock follows
@@ -176,7 +176,7 @@ class PolicyOptions:
                               "(0 = off)")
         if self.max_delta is not None:
             try:
-                md = _floats(self.max_delta)
+                md = numbers(self.max_delta)
             except (TypeError, ValueError):
                 md = np.full(1, np.nan)
             # 0 would freeze the command; +inf lifts the limit for that joint
@@ -206,13 +206,6 @@ def _caller() -> int:
     while frame is not None and frame.f_code.co_filename.startswith(here):
         frame, level = frame.f_back, level + 1
     return level
-
-
-def _floats(v: object) -> np.ndarray:
-    """``v`` as a float64 array; a string is refused (numpy would parse "0.1")."""
-    if isinstance(v, str):
-        raise TypeError(f"{v!r} is a string")
-    return np.asarray(v, dtype=np.float64)
 
 
 def _finite(v: object) -> bool:
@@ -408,7 +401,7 @@ class ReactivePolicy:
         if not isinstance(obs, np.ndarray) and hasattr(obs, "detach") and hasattr(obs, "cpu"):
             obs = obs.detach().cpu().numpy()  # a torch tensor (maybe requiring grad / on a GPU)
         try:
-            pos = np.array(obs, dtype=np.float64)  # a copy: callers may reuse their buffer
+            pos = numbers(obs)  # a copy: callers may reuse their buffer
         except (TypeError, ValueError, RuntimeError) as exc:
             raise self._reject(f"observation {obs!r:.60} is not numeric; {self._expect()}"
                                ) from exc
@@ -554,7 +547,7 @@ class ReactivePolicy:
     def _vector(self, v: float | Sequence[float], what: str, scalar_ok: bool = False
                 ) -> np.ndarray:
         try:
-            a = _floats(v).reshape(-1)
+            a = numbers(v).reshape(-1)
         except (TypeError, ValueError):
             raise ConfigError(f"{what}={v!r}: must be numbers, {self.frame_dim} in the order "
                               f"{', '.join(self.robot_layout)}") from None

@@ -74,6 +74,19 @@ class BodyFrame:
         return ((joints[:3] * self.scale - self.offset) @ self.rotation.T).ravel()
 
 
+def numbers(v: object) -> np.ndarray:
+    """``v`` as a float64 array (a copy). Text and booleans are refused with ``TypeError``:
+    numpy would parse ``"0.1"`` and read ``True`` as 1.0, and neither is a tracked position."""
+    if isinstance(v, str | bytes):
+        raise TypeError(f"{v!r:.40} is text")
+    raw = np.asarray(v)
+    if raw.dtype.kind in "USb" or (raw.dtype.kind == "O" and any(
+            isinstance(x, str | bytes | bool | np.bool_) for x in raw.reshape(-1))):
+        raise TypeError(f"{v!r:.40} holds text or booleans, not numbers")
+    # copy only what may be the caller's buffer (a list was already converted)
+    return np.array(raw, dtype=np.float64, copy=True if raw is v else None)
+
+
 def skeleton_array(joints: Mapping[str, Sequence[float]] | np.ndarray | None,
                    names: Sequence[str] = JOINTS) -> np.ndarray | None:
     """A skeleton as (4, 3) float64 in ``JOINTS`` order; None when any joint is missing.
@@ -91,9 +104,15 @@ def skeleton_array(joints: Mapping[str, Sequence[float]] | np.ndarray | None,
                                    "pass None as a joint's value when it is not tracked")
         if any(joints[n] is None for n in names):
             return None
-        arr = np.array([np.asarray(joints[n], np.float64).reshape(-1) for n in names])
+        try:
+            arr = np.array([numbers(joints[n]).reshape(-1) for n in names])
+        except (TypeError, ValueError) as exc:
+            raise ObservationError(f"skeleton joints must be (x, y, z) numbers: {exc}") from None
     else:
-        arr = np.asarray(joints, np.float64)
+        try:
+            arr = numbers(joints)
+        except (TypeError, ValueError) as exc:
+            raise ObservationError(f"skeleton must be numbers: {exc}") from None
     if arr.shape != (len(names), 3):
         raise ObservationError(f"skeleton must give (x, y, z) for {list(names)}; got shape "
                                f"{arr.shape}")

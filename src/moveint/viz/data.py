@@ -124,10 +124,10 @@ def trajectory_prediction(run: str | os.PathLike | Predictor, trajectory: int = 
     ds = dataset if dataset is not None else load_split(cfg, split, data_dir)
     if cfg.get("dataset") not in (None, ds.name):
         raise CheckpointError(f"{where} was trained on '{cfg.get('dataset')}', not '{ds.name}'")
-    if not -len(ds) <= trajectory < len(ds):
+    # no negative indexing: a figure named "...test-1.png" must show trajectory 1 (as `play`)
+    if not 0 <= trajectory < len(ds):
         raise DataError(f"{ds.name} {ds.split} has {len(ds)} trajectories (0..{len(ds) - 1}); "
                         f"there is no trajectory {trajectory}")
-    trajectory %= len(ds)
     traj = ds[trajectory]
     out = predictor.predict_trajectory(traj, ds.info)
     return from_prediction(out, traj, ds, trajectory, str(cfg.get("method", "moveint")))

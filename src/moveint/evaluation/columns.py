@@ -1,0 +1,26 @@
+"""Aligned text columns for own action names: wide characters (CJK, emoji) take two terminal
+cells and combining marks none, so ``str.ljust`` / ``f"{s:<20}"`` would misalign the tables."""
+
+from __future__ import annotations
+
+import unicodedata
+from collections.abc import Iterable
+
+
+def cells(text: str) -> int:
+    """Terminal cells ``text`` takes (East Asian wide / full-width: 2, combining marks: 0)."""
+    return sum(0 if unicodedata.combining(c) else
+               2 if unicodedata.east_asian_width(c) in "WF" else 1 for c in text)
+
+
+def left(text: str, width: int) -> str:
+    return text + " " * max(0, width - cells(text))
+
+
+def right(text: str, width: int) -> str:
+    return " " * max(0, width - cells(text)) + text
+
+
+def label_width(names: Iterable[str], minimum: int = 20) -> int:
+    """Width of a first column that holds every name with two cells to spare."""
+    return max([minimum, *(cells(n) + 2 for n in names)])
