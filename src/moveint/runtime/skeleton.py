@@ -77,6 +77,8 @@ class BodyFrame:
 def numbers(v: object) -> np.ndarray:
     """``v`` as a float64 array (a copy). Text and booleans are refused with ``TypeError``:
     numpy would parse ``"0.1"`` and read ``True`` as 1.0, and neither is a tracked position."""
+    if isinstance(v, np.ndarray) and v.dtype.kind in "fiu":  # the streaming fast path
+        return v.astype(np.float64)  # a copy: callers may reuse their buffer
     if isinstance(v, str | bytes):
         raise TypeError(f"{v!r:.40} is text")
     raw = np.asarray(v)
