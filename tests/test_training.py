@@ -278,3 +278,19 @@ def test_a_diverging_loss_stops_training_and_keeps_the_last_finite_epoch(tmp_pat
     with pytest.raises(TrainingDivergedError, match="loss of epoch 0 is not finite.*keeps epoch -1"):
         train(ds, tmp_path / "r", config=TrainConfig(epochs=2), progress=False, tensorboard=False)
     assert not (tmp_path / "r" / ck.LAST).exists()  # nothing non-finite was written
+
+
+def test_worker_processes_in_a_script_without_main_guard_get_a_clear_error(tmp_path):
+    import subprocess
+    import sys
+
+    body = "from moveint.training.parallel import run_calls\n"
+    call = "print(run_calls(dict, [(), ()], jobs=2))\n"  # dict(progress=False) in each worker
+    (tmp_path / "bare.py").write_text(body + call)
+    (tmp_path / "guarded.py").write_text(body + 'if __name__ == "__main__":\n    ' + call)
+    bare = subprocess.run([sys.executable, "bare.py"], cwd=tmp_path, capture_output=True, text=True)
+    assert bare.returncode != 0
+    assert "ConfigError" in bare.stderr and 'if __name__ == "__main__":' in bare.stderr
+    assert "finished are on disk" in bare.stderr
+    ok = subprocess.run([sys.executable, "guarded.py"], cwd=tmp_path, capture_output=True, text=True)
+    assert ok.returncode == 0 and ok.stdout.strip() == "[{'progress': False}, {'progress': False}]"

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any, TypeVar
+
+from moveint.errors import ConfigError
 
 R = TypeVar("R")
 
@@ -27,10 +30,19 @@ def run_calls(fn: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs: int 
         return out
     results: list[Any] = [None] * len(calls)
     # spawn: a fresh interpreter per worker (torch and fork do not mix)
-    with ProcessPoolExecutor(min(jobs, len(calls)), mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(fn, *c, progress=False): i for i, c in enumerate(calls)}
-        for fut in as_completed(futures):
-            results[futures[fut]] = fut.result()
-            if done is not None:
-                done(results[futures[fut]])
+    try:
+        with ProcessPoolExecutor(min(jobs, len(calls)), mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(fn, *c, progress=False): i for i, c in enumerate(calls)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                if done is not None:
+                    done(results[futures[fut]])
+    except BrokenProcessPool as exc:
+        raise ConfigError(f"a worker process stopped abruptly ({exc}). {_UNGUARDED} Or the "
+                          "machine ran out of memory: use fewer jobs. Runs that finished are "
+                          "on disk and are re-used when you start again.") from None
     return results
+
+
+_UNGUARDED = ("Worker processes (jobs > 1) start a fresh Python that imports your script: "
+              "a script must call moveint under `if __name__ == \"__main__\":`, or use jobs=1.")
