@@ -309,3 +309,82 @@ def test_rmdn_ablation_checkpoint_is_named(tmp_path):
     write_original(tmp_path / "r.pth", model="RMDN")
     with pytest.raises(CheckpointError, match=r"r\.pth: args.model = 'RMDN'.*only MoVEInt"):
         import_checkpoint(tmp_path / "r.pth", None, tmp_path / "run")
+
+
+def _flip(data: bytes, where: int) -> bytes:
+    b = bytearray(data)
+    b[where] ^= 0x40
+    return bytes(b)
+
+
+def test_damaged_files_are_refused_not_imported_as_garbage(tmp_path):
+    import zipfile
+
+    from moveint.errors import MoveintWarning
+
+    write_original(tmp_path / "ok.pth")
+    raw = (tmp_path / "ok.pth").read_bytes()
+    with zipfile.ZipFile(tmp_path / "ok.pth") as z:  # a byte inside a stored weight tensor
+        info = next(i for i in z.infolist() if "/data/" in i.filename and i.file_size > 1000)
+        start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    (tmp_path / "flipped.pth").write_bytes(_flip(raw, start + info.file_size // 2))
+    with pytest.raises(CheckpointError, match="fails its CRC check"):
+        import_checkpoint(tmp_path / "flipped.pth", "nuisi-pepper", tmp_path / "r1")
+    assert not (tmp_path / "r1").exists()
+    # the legacy format has no checksum: non-finite weights are refused, huge ones warned about
+    for value, expect in ((float("nan"), "non-finite"), (3.9e35, None)):
+        model = OriginalLayout(90, 20)
+        with torch.no_grad():
+            model.robot_decoder[4].weight[0, 0] = value
+        torch.save({"model": model.state_dict(), "args": argparse.Namespace(dataset="NuiSIPepper")},
+                   tmp_path / "legacy.pth", _use_new_zipfile_serialization=False)
+        if expect:
+            with pytest.raises(CheckpointError, match=r"non-finite .*robot_decoder\.4\.weight"):
+                import_checkpoint(tmp_path / "legacy.pth", None, tmp_path / "r2")
+        else:
+            with pytest.warns(MoveintWarning) as caught:
+                import_checkpoint(tmp_path / "legacy.pth", None, tmp_path / "r3")
+            assert any("may be damaged" in str(w.message) and "robot_decoder.4.weight"
+                       in str(w.message) for w in caught)
+
+
+def test_files_that_are_not_checkpoints_get_the_right_diagnosis(tmp_path):
+    from safetensors.torch import save_file
+
+    (tmp_path / "text.pth").write_text("hello world not a checkpoint")
+    (tmp_path / "config.pth").write_text('{"model": {}}')
+    save_file({"robot_std.0.weight": torch.zeros(5, 20)}, tmp_path / "model.safetensors")
+    model = OriginalLayout(90, 20)
+    ck = {"model": model.state_dict(), "args": argparse.Namespace(dataset="NuiSIPepper")}
+    torch.save(ck, tmp_path / "p4.pth", pickle_protocol=4)
+    torch.save(ck, tmp_path / "legacy_cut.pth", _use_new_zipfile_serialization=False)
+    data = (tmp_path / "legacy_cut.pth").read_bytes()
+    (tmp_path / "legacy_cut.pth").write_bytes(data[: len(data) // 3])
+    for name, pattern in (("text.pth", r"not a PyTorch checkpoint \(it starts with b'hello"),
+                          ("config.pth", "not a PyTorch checkpoint"),
+                          ("model.safetensors", "a safetensors weights file"),
+                          ("p4.pth", "pickle protocol 4 or 5"),
+                          ("legacy_cut.pth", "not a readable PyTorch checkpoint")):
+        with pytest.raises(CheckpointError, match=pattern) as exc:
+            import_checkpoint(tmp_path / name, "nuisi-pepper", tmp_path / "r")
+        assert "could execute code" not in str(exc.value), name
+
+
+def test_args_written_by_hand_are_read_or_named(tmp_path):
+    from moveint.errors import MoveintWarning
+
+    write_original(tmp_path / "s.pth", num_components="3", hidden_sizes="40,20",
+                   dataset="nuisi-pepper")  # strings, and moveint's own dataset name
+    run = import_checkpoint(tmp_path / "s.pth", None, tmp_path / "r1")
+    assert load_model(run)[0].cfg.num_components == 3
+    write_original(tmp_path / "w.pth", latent_dim="4")
+    with pytest.raises(CheckpointError, match=r"args.latent_dim = 4 but the weights have 5"):
+        import_checkpoint(tmp_path / "w.pth", None, tmp_path / "r2")
+    model = OriginalLayout(90, 20)
+    state = {**model.state_dict(), "extra.weight": torch.zeros(3)}  # 1-D, but no activation
+    torch.save({"model": state, "args": "nuisi pepper run 3"}, tmp_path / "x.pth")
+    for dataset, error in (("nuisi-pepper", r"unexpected \['extra.weight'\]"),
+                           (None, "names no dataset")):
+        with pytest.warns(MoveintWarning) as caught, pytest.raises(CheckpointError, match=error):
+            import_checkpoint(tmp_path / "x.pth", dataset, tmp_path / "r3")
+        assert "'args' is a str" in str(caught[0].message)

@@ -15,7 +15,10 @@ from __future__ import annotations
 import argparse
 import os
 import pickle
+import re
+import struct
 import warnings
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -49,15 +52,50 @@ ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
                               *(type(np.dtype(c)) for c in "?bhilqBHILQefdgUS")]
 
 
+def _not_a_checkpoint(path: Path) -> str | None:
+    """Why ``path`` cannot be an intact ``torch.save`` file, from its bytes; None if it may be."""
+    with path.open("rb") as f:
+        head = f.read(16)
+    if zipfile.is_zipfile(path):
+        try:
+            with zipfile.ZipFile(path) as z:
+                if not any(n.endswith("data.pkl") for n in z.namelist()):
+                    return None  # an .npz or another archive: torch.load names it
+                bad = z.testzip()  # torch.load does not check the CRCs: flipped bytes load
+        except (zipfile.BadZipFile, OSError, EOFError) as exc:
+            return f"a damaged zip archive ({exc}); download or copy it again"
+        return (f"damaged: member {bad!r} fails its CRC check (a broken download or copy); "
+                "download or copy it again") if bad else None
+    if len(head) >= 9 and head[8:9] == b"{" and struct.unpack("<Q", head[:8])[0] < 100_000_000:
+        run = path.parent if (path.parent / ck.CONFIG).exists() else None
+        return ("a safetensors weights file (moveint writes these as model.safetensors); an "
+                "original-code checkpoint is a torch.save file. For moveint's own weights, use "
+                "the run directory as it is" + (f": `moveint evaluate {run}`" if run else "")
+                + "; nothing to import")
+    if head[:1] != b"\x80":  # every pickle protocol >= 2 starts with PROTO
+        return f"not a PyTorch checkpoint (it starts with {head[:8]!r}, not a pickle)"
+    return None
+
+
 def load_original(path: str | os.PathLike) -> dict[str, Any]:
     """``torch.load`` the file without executing anything from it (weights_only + Namespace)."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
+    why = _not_a_checkpoint(path)
+    if why:
+        raise CheckpointError(f"{path}: {why}")
     try:
-        with torch.serialization.safe_globals(ALLOWED_GLOBALS):
+        with torch.serialization.safe_globals(ALLOWED_GLOBALS), warnings.catch_warnings():
+            # its protocol-4 notice precedes our own message for that case (below)
+            warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
             obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
+        if "Unsupported operand" in str(exc):  # FRAME etc.: torch's safe unpickler reads protocol 2
+            raise CheckpointError(
+                f"{path}: written with pickle protocol 4 or 5 (torch.save(..., pickle_protocol=4)),"
+                " which torch's safe loader cannot read. If you trust the file, re-save it with "
+                "the default protocol: torch.save(torch.load(f, weights_only=False), f2)") from None
         try:
             found = torch.serialization.get_unsafe_globals_in_checkpoint(str(path))
         except Exception:  # noqa: BLE001 - only used to improve the message
@@ -70,8 +108,9 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
             f"containers, numpy scalars and argparse.Namespace{what}, and unpickling them could execute code "
             "from the file. An original MoVEInt checkpoint holds only {model, optimizer, epoch, "
             "args}; if you trust this file, re-save just those entries.") from exc
-    except (RuntimeError, EOFError, OSError, ValueError) as exc:
-        raise CheckpointError(f"{path}: not a readable PyTorch checkpoint ({exc})") from exc
+    except Exception as exc:  # noqa: BLE001 - torch raises KeyError / AssertionError on damage
+        raise CheckpointError(f"{path}: not a readable PyTorch checkpoint "
+                              f"({type(exc).__name__}: {exc})") from exc
     if not isinstance(obj, dict):
         raise CheckpointError(f"{path}: holds a {type(obj).__name__}, expected the original "
                               "checkpoint dict {model, optimizer, epoch, args}")
@@ -97,16 +136,40 @@ def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
                                   "not a tensor")
         k = k.removeprefix("module.")  # saved from nn.DataParallel
         out[RENAMES.get(k, k)] = v.detach().to(torch.float32).contiguous()
+    bad = [k for k, v in out.items() if not torch.isfinite(v).all()]
+    if bad:
+        raise CheckpointError(f"{path}: non-finite weights (NaN or inf) in {bad[:4]}: the training "
+                              "diverged or the file is damaged; every prediction would be NaN")
+    big = max(out, key=lambda k: float(out[k].abs().max()) if out[k].numel() else 0.0)
+    if out[big].numel() and float(out[big].abs().max()) > 1e4:  # trained MoVEInts stay near 1
+        warnings.warn(f"{path}: weights up to {float(out[big].abs().max()):.3g} in '{big}': the "
+                      "file may be damaged (the legacy torch.save format has no checksum); check "
+                      "the imported run's scores", MoveintWarning, stacklevel=3)
     return out
 
 
-def _args(obj: dict[str, Any]) -> dict[str, Any]:
+def _args(obj: dict[str, Any], path: Path) -> dict[str, Any]:
     args = obj.get("args")
     if isinstance(args, argparse.Namespace):
-        return vars(args)
-    if isinstance(args, dict):
-        return args
-    return {}
+        args = vars(args)
+    elif args is not None and not isinstance(args, dict):
+        warnings.warn(f"{path}: 'args' is a {type(args).__name__}, not an argparse.Namespace or "
+                      "dict; it is ignored (give --dataset; sizes are read from the weights)",
+                      MoveintWarning, stacklevel=3)
+        return {}
+    args = dict(args or {})
+    for k in ("latent_dim", "num_components"):  # "3" from a hand-written config: coerce
+        if isinstance(args.get(k), str) and args[k].strip().isdigit():
+            args[k] = int(args[k])
+    if isinstance(args.get("hidden_sizes"), str):  # "40,20" or "[40, 20]"
+        args["hidden_sizes"] = [int(n) for n in re.findall(r"\d+", args["hidden_sizes"])]
+    return args
+
+
+def _dataset_of(args: dict[str, Any]) -> str | None:
+    """Our name for ``args.dataset``: the original code's class name, or already ours."""
+    name = str(args.get("dataset"))
+    return ORIGINAL_DATASETS.get(name) or (name if name in ORIGINAL_DATASETS.values() else None)
 
 
 def _shape(state: dict[str, torch.Tensor], key: str, path: Path) -> tuple[int, ...]:
@@ -124,7 +187,10 @@ def _describe(info: DatasetInfo) -> str:
 
 def _activation(state: dict[str, torch.Tensor], args: dict[str, Any], path: Path) -> str:
     """args.activation as our name; a learned activation (PReLU: 1-D weights) is refused."""
-    learned = sorted(k for k, v in state.items() if k.endswith(".weight") and v.ndim < 2)
+    # a parameter of an activation module: a 1-D weight at an odd Sequential index (the Linear
+    # layers sit at even ones); other 1-D tensors are reported as unexpected by the layout check
+    learned = sorted(k for k, v in state.items() if v.ndim < 2 and (m := re.search(
+        r"\.(\d+)\.weight$", k)) and int(m.group(1)) % 2 == 1)
     if "activation" not in args and not learned:
         warnings.warn(f"{path}: args has no 'activation'; assuming LeakyReLU, the original code's "
                       "default. If the model was trained with another one, predictions will be "
@@ -136,7 +202,8 @@ def _activation(state: dict[str, torch.Tensor], args: dict[str, Any], path: Path
         return acts.canonical(name)
     except ValueError as exc:
         found = f" (the weights hold learned activation parameters: {learned[:3]})" if learned else ""
-        raise CheckpointError(f"{path}: args.activation = {name!r}{found}: {exc}") from exc
+        said = f"args.activation = {name!r}" if "activation" in args else "args has no activation"
+        raise CheckpointError(f"{path}: {said}{found}: {exc}") from exc
 
 
 def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
@@ -154,7 +221,7 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
     n_comp = _shape(state, "human_encoder.segment_logits.0.weight", path)[0]
     if (in_dim, out_dim) != (info.input_dim, info.target_dim):
         trained = args.get("dataset")
-        ours = ORIGINAL_DATASETS.get(str(trained))
+        ours = _dataset_of(args)
         hint = (f" (args.dataset = '{trained}'{f', our {ours}' if ours else ''})" if trained
                 else "")
         raise CheckpointError(
@@ -167,8 +234,8 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
     found = {"hidden_sizes": hidden, "latent_dim": latent, "num_components": n_comp}
     for k, v in declared.items():
         if v is not None and v != found[k]:
-            raise CheckpointError(f"{path}: args.{k} = {v} but the weights have {found[k]}; the "
-                                  "file is inconsistent")
+            raise CheckpointError(f"{path}: args.{k} = {v!r} but the weights have {found[k]!r}; "
+                                  "the file is inconsistent")
     kw: dict[str, Any] = dict(input_dim=in_dim, target_dim=out_dim, hidden=hidden,
                               latent_dim=latent, num_components=n_comp,
                               activation=act,
@@ -212,17 +279,19 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     """
     path, run = Path(path), Path(out)
     obj = load_original(path)
-    args = _args(obj)
+    args = _args(obj, path)
     if str(args.get("model", "RMDVAE")) == "RMDN":
         raise CheckpointError(f"{path}: args.model = 'RMDN', the original code's ablation without "
                               "the robot VAE (the MDN predicts robot frames directly); only "
                               "MoVEInt (RMDVAE) checkpoints can be imported")
-    trained = ORIGINAL_DATASETS.get(str(args.get("dataset")))
+    trained = _dataset_of(args)
     if dataset is None:
         if trained is None:
             hint = SUBSET_HINTS.get(str(args.get("dataset")))
-            raise CheckpointError(f"{path}: args.dataset = {args.get('dataset')!r} is not one we "
-                                  f"know; pass --dataset (one of {', '.join(registry.names())})"
+            said = (f"args.dataset = {args['dataset']!r} is not one we know" if "dataset" in args
+                    else "the file names no dataset (args.dataset)")
+            raise CheckpointError(f"{path}: {said}; pass --dataset (one of "
+                                  f"{', '.join(registry.names())})"
                                   + (f"; its layout and rate are those of {hint}" if hint else ""))
         dataset = trained
     info = registry.info(dataset)
