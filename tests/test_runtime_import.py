@@ -388,3 +388,27 @@ def test_args_written_by_hand_are_read_or_named(tmp_path):
         with pytest.warns(MoveintWarning) as caught, pytest.raises(CheckpointError, match=error):
             import_checkpoint(tmp_path / "x.pth", dataset, tmp_path / "r3")
         assert "'args' is a str" in str(caught[0].message)
+
+
+def test_fine_tuning_an_import_keeps_its_network_and_resume_names_init_from(tmp_path, data_dir):
+    from moveint.training import TrainConfig, train
+
+    write_original(tmp_path / "tanh.pth", activation="Tanh")
+    imported = import_checkpoint(tmp_path / "tanh.pth", None, tmp_path / "imported", data_dir=data_dir)
+    with pytest.raises(CheckpointError, match=r"imported checkpoint has no training state.*"
+                                              r"--init-from"):
+        train("nuisi-pepper", imported, resume=True, data_dir=data_dir, progress=False)
+    # lr ~ 0: the fine-tuned run starts as the imported function, not as a LeakyReLU network
+    run = train("nuisi-pepper", tmp_path / "tuned", data_dir=data_dir, progress=False,
+                tensorboard=False, config=TrainConfig(epochs=1, lr=1e-12, val_fraction=0.0,
+                                                      init_from=str(imported)))
+    a, b = load_model(imported)[0], load_model(run)[0]
+    for k in ("activation", "head_activation", "decoder_output_activation"):
+        assert getattr(b.cfg, k) == getattr(a.cfg, k), k
+    assert b.cfg.activation == "tanh" and b.cfg.head_activation
+    x = torch.tensor(load("nuisi-pepper", "test", data_dir).samples(0)[0], dtype=torch.float32)
+    torch.testing.assert_close(b.predict(x)["robot"], a.predict(x)["robot"], atol=1e-5, rtol=1e-5)
+    from moveint.training import checkpoint as ck
+
+    taken = ck.load_json(run / ck.CONFIG)["initialised_from"]["architecture_taken"]
+    assert set(taken) == {"activation", "head_activation", "decoder_output_activation"}

@@ -158,7 +158,9 @@ def _train(args: argparse.Namespace) -> None:
     if init:
         print(f"initialised from {init['run']}: {init['copied']} tensors copied"
               + (f", not copied (shapes differ): {', '.join(init['not_copied'])}"
-                 if init["not_copied"] else ""))
+                 if init["not_copied"] else "")
+              + (f"; its architecture kept: {', '.join(init['architecture_taken'])}"
+                 if init.get("architecture_taken") else ""))
     if not args.no_eval:
         print(format_table(evaluate(run, "test", args.data_dir)))
 

@@ -23,6 +23,7 @@ import torch
 
 from moveint import activations as acts
 from moveint.datasets import (
+    DatasetInfo,
     InteractionDataset,
     data_record,
     hold_out_rule,
@@ -144,6 +145,23 @@ def matching_weights(net: MoVEInt, source: Path) -> dict[str, torch.Tensor]:
     return {k: weights[k] for k in taken}
 
 
+# what makes the network the function it is; fine-tuning keeps it (the loss settings, the
+# input and target sizes and the dataset are the new run's own)
+ARCHITECTURE = ("hidden", "latent_dim", "num_components", "activation", "head_activation",
+                "decoder_output_activation", "std_floor")
+
+
+def inherited_architecture(source: Path, info: DatasetInfo) -> tuple[MoVEIntConfig, list[str]]:
+    """The dataset's default model with ``source``'s architecture (``ARCHITECTURE``) and the
+    fields that differ from the default. Without it an imported original checkpoint (head and
+    decoder-output activations, maybe Tanh) would be copied into another network, silently."""
+    src = (ck.load_json(source / ck.CONFIG) if (source / ck.CONFIG).is_file() else {}).get("model", {})
+    default = MoVEIntConfig.for_dataset(info)
+    taken = {k: tuple(src[k]) if k == "hidden" else src[k] for k in ARCHITECTURE if k in src}
+    changed = [k for k, v in taken.items() if v != getattr(default, k)]
+    return dataclasses.replace(default, **taken), changed
+
+
 def epoch_seed(seed: int, epoch: int, stream: int) -> int:
     return int(np.random.SeedSequence([seed, epoch, stream]).generate_state(1, np.uint64)[0] >> 1)
 
@@ -230,6 +248,11 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     if ds.split != "train":
         raise ValueError("train() takes the 'train' split; the test split is for evaluation only")
     saved = ck.existing_run(run, "moveint", ds.info, resume)
+    if saved is not None and "train" not in saved:
+        what = "an imported checkpoint" if "imported" in saved else "a run without training settings"
+        raise CheckpointError(
+            f"{run}: {what} has no training state to resume; fine-tune it into a new run with "
+            f"`moveint train --dataset {ds.name} --out NEW --init-from {run}`")
     if saved is not None:
         # an explicit config must be the run's own: resuming never changes what is trained
         if config is not None:
@@ -238,8 +261,11 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             ck.check_settings(run, saved["model"], model.to_dict(), "model settings")
         model = MoVEIntConfig.from_dict(saved["model"])
         config = TrainConfig.from_dict(saved["train"])
-    model = model or MoVEIntConfig.for_dataset(ds.info)
     config = config or TrainConfig()
+    inherited: list[str] = []
+    if model is None and config.init_from is not None and saved is None:
+        model, inherited = inherited_architecture(Path(config.init_from), ds.info)
+    model = model or MoVEIntConfig.for_dataset(ds.info)
     if (model.input_dim, model.target_dim) != (ds.info.input_dim, ds.info.target_dim):
         raise CheckpointError(f"model sizes {model.input_dim}->{model.target_dim} do not match "
                               f"dataset '{ds.name}' ({ds.info.input_dim}->{ds.info.target_dim})")
@@ -263,7 +289,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             probe = MoVEInt(model)
         init_weights = matching_weights(probe, Path(config.init_from))
         init_record = {"run": str(config.init_from), "copied": len(init_weights),
-                       "not_copied": sorted(set(probe.state_dict()) - set(init_weights))}
+                       "not_copied": sorted(set(probe.state_dict()) - set(init_weights)),
+                       "architecture_taken": inherited}
     if not (run / ck.CONFIG).exists():
         run.mkdir(parents=True, exist_ok=True)
         ck.save_json(run / ck.CONFIG, {
