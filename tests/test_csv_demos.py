@@ -104,6 +104,13 @@ def test_bad_files_are_named_with_row_and_column(tmp_path):
     bad.write_text("\n".join(text[:5] + [",".join(cells)] + text[6:]))
     with pytest.raises(DataError, match=r"take1\.csv: row 6, column 'shoulder_z': 'oops' is not a number"):
         csv_to_demos(root, tmp_path / "d.npz", **kw)
+    # a stray value in one row would shift every column after it (the time into shoulder_x)
+    bad.write_text("\n".join(text[:30] + ["99," + text[30]] + text[31:]))
+    with pytest.raises(DataError, match=r"take1\.csv: row 31 has 15 values but the header names 14"):
+        csv_to_demos(root, tmp_path / "d.npz", **kw)
+    # trailing delimiters (spreadsheet padding) are not values
+    bad.write_text("\n".join(text[:1] + [t + ",," for t in text[1:]]))
+    read_csv(bad, JOINTS, ROBOT)
     with pytest.raises(DataError, match=r"no column\(s\) hip_x, hip_y, hip_z for human joint 'hip'.*"
                        r"shoulder_x"):
         read_csv(root / "test" / "wave" / "take0.csv", ["hip"], ROBOT)

@@ -441,3 +441,19 @@ def test_short_handover_names_the_frames_it_needs():
         formats.check_trajectory(short, "h", (13, 3), stride=4)
     assert len(formats.check_trajectory(_walk(37, 39).reshape(37, 13, 3), "h", (13, 3),
                                         stride=4)) == 37
+
+
+def test_empty_trajectory_millimetres_and_fractional_labels_are_named(tmp_path):
+    (tmp_path / "nuisi").mkdir()
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(30), np.zeros((0, 18))], [_walk(30)])
+    with pytest.raises(DataError, match=r"\[1\]: 0 frames, shorter than two windows"), _unpublished():
+        mds.load("nuisi-pepper", "train", tmp_path)
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(30), 1000 * (_walk(30) + 1)], [_walk(30)])
+    with pytest.raises(DataError, match=r"train_data\]\[1\]: a position is \d{4} from the "
+                       r"origin.*millimetres"), _unpublished():
+        mds.load("nuisi-hhi", "train", tmp_path)
+    _nuisi_like_file(tmp_path / "nuisi", [_walk(30), _walk(30)], [_walk(30)],
+                     labels={"train_labels": np.array([0.0, 0.4]), "test_labels": np.zeros(1)})
+    with pytest.raises(DataError, match=r"train_labels\]\[1\] = 0.4: an action id must be a whole"), \
+            _unpublished():
+        mds.load("nuisi-hhi", "train", tmp_path)

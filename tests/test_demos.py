@@ -405,3 +405,30 @@ def test_report_scores_each_run_on_its_own_file_and_old_names_still_load(tmp_pat
     arrays["__meta__"] = np.array(json.dumps({**meta, "name": "lab:v2"}))
     np.savez(tmp_path / "old.npz", **arrays)
     assert load(str(tmp_path / "old.npz")).name == "lab:v2"
+
+
+def test_robot_units_are_converted_or_questioned_like_the_humans(tmp_path):
+    from moveint.errors import MoveintWarning
+
+    rng = np.random.default_rng(1)
+    demos = [(h, h[:, ::-1].copy(), "wave") for h, _, _ in (_demo(0, rng) for _ in range(2))]
+    mm = [(h, 1000 * r, a) for h, r, a in demos]
+    kw = dict(action_names=["wave"], human_joints=JOINTS, robot_joints=JOINTS, sample_rate=20,
+              robot_kind="cartesian")
+    with pytest.raises(DataError, match=r"a robot point is .* m from the origin .*robot_units='mm'"):
+        save_demos(tmp_path / "c.npz", "hh", [(h, r + 20000, a) for h, r, a in mm], mm[:1], **kw)
+    path = save_demos(tmp_path / "c.npz", "hh", mm, mm[:1], robot_units="mm", **kw)
+    ds = load(str(path), "train")
+    np.testing.assert_allclose(ds[0].robot, with_velocity(demos[0][1]), rtol=1e-12, atol=1e-15)
+    assert ds.info.robot_units == "m" and ds.info.error_unit == "x100 (m)^2"
+    with pytest.raises(DataError, match="robot_units='rad' for a cartesian robot"):
+        save_demos(tmp_path / "c.npz", "hh", demos, demos[:1], robot_units="rad", **kw)
+    # joint angles in degrees: warned about as radians, converted when labelled
+    joints = [(h, np.degrees(r), a) for h, r, a in (_demo(0, rng) for _ in range(2))]
+    kw = dict(action_names=["wave"], human_joints=JOINTS, robot_joints=ROBOT, sample_rate=20)
+    with pytest.warns(MoveintWarning, match=r"robot angle is .* rad \(more than a full turn\).*'deg'"):
+        save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], **kw)
+    path = save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], robot_units="deg", **kw)
+    ds = load(str(path), "train")
+    np.testing.assert_allclose(ds[0].robot, np.radians(joints[0][1]), rtol=1e-12)
+    assert ds.info.robot_units == "rad"

@@ -284,7 +284,8 @@ def build_parser() -> argparse.ArgumentParser:
     fc.add_argument("--actions", nargs="+", default=None,
                     help="action order (ids 0, 1, ...); default: the folder names sorted")
     fc.add_argument("--human-units", default=None, help="default m")
-    fc.add_argument("--robot-units", default=None, help="default rad (joints) or m (cartesian)")
+    fc.add_argument("--robot-units", default=None,
+                    help="default rad (joints) or m (cartesian); deg, cm and mm are converted")
     fc.add_argument("--window", type=int, default=None, help="frames per window (default 5)")
     fc.add_argument("--data-dir", default=None, help=argparse.SUPPRESS)
     fc.set_defaults(func=_data_from_csv)

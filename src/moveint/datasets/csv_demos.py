@@ -83,6 +83,14 @@ def _decode(raw: bytes, path: Path) -> str:
         return raw.decode("cp1252", errors="replace")
 
 
+def _filled(cells: Sequence[str]) -> int:
+    """Fields up to the last non-empty one (spreadsheets pad rows with trailing delimiters)."""
+    n = len(cells)
+    while n and not cells[n - 1].strip():
+        n -= 1
+    return n
+
+
 def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints: Sequence[str],
              robot_kind: str = "joints") -> tuple[np.ndarray, np.ndarray]:
     """One demonstration file -> human (T, 3 Jh) and robot (T, Jr or 3 Jr) float64 arrays."""
@@ -117,8 +125,13 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
             raise DataError(f"{path}: the header names column '{names[where[0]]}' {len(where)} times "
                             f"(columns {', '.join(str(i + 1) for i in where)}; names are compared "
                             "without case); rename them so each used column is unique")
+    width = _filled(names)
     data = np.empty((len(rows) - 1, len(used)))
     for t, row in enumerate(rows[1:]):
+        if _filled(row) > width:  # a stray value shifts every column after it: refuse
+            raise DataError(f"{path}: row {t + 2} has {_filled(row)} values but the header names "
+                            f"{width} columns; a value was added or a delimiter slipped in, so "
+                            "the columns after it would be read shifted. Fix that row")
         for k, c in enumerate(used):
             value = row[c].strip() if c < len(row) else "(missing)"
             try:

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from moveint.datasets.base import DatasetInfo, Trajectory
-from moveint.datasets.formats import check_trajectory
+from moveint.datasets.formats import MAX_POSITION, check_trajectory
 from moveint.datasets.transforms import with_velocity
 from moveint.datasets.windowing import WINDOW
 from moveint.errors import DataError, MoveintWarning
@@ -122,9 +122,10 @@ def _check_meta(meta: dict, where: str) -> None:
                         f"{meta.get('sample_rate')}")
 
 
-# human position units save_demos converts to metres
+# position units save_demos converts to metres (human joints; a cartesian robot's points)
 HUMAN_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
-MAX_POSITION = 10.0  # m: farther from the origin is another unit (the runtime's check_units)
+ANGLE_SCALE = {"rad": 1.0, "deg": math.pi / 180}  # a joint robot's angles -> radians
+MAX_ANGLE = 2 * math.pi  # rad: beyond a full turn a demonstration is likely in degrees
 
 
 def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: Sequence[Demo], *,
@@ -153,6 +154,15 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
         raise DataError(f"{path}: is a directory; give a file name ending in .npz")
     if robot_units is None:
         robot_units = "m" if robot_kind == "cartesian" else "rad"
+    # a cartesian robot's points are positions like the human's (the measure is x100 m^2); a
+    # joint robot's angles in degrees are converted to radians; other units are kept as given
+    r_scales = HUMAN_SCALE if robot_kind == "cartesian" else ANGLE_SCALE
+    if robot_kind == "cartesian" and robot_units not in HUMAN_SCALE:
+        raise DataError(f"{path}: robot_units={robot_units!r} for a cartesian robot; its points "
+                        f"must be one of {', '.join(HUMAN_SCALE)} (stored in metres)")
+    r_scale, r_given = r_scales.get(robot_units, 1.0), robot_units
+    if robot_units in r_scales:
+        robot_units = "m" if robot_kind == "cartesian" else "rad"
     if human_units not in HUMAN_SCALE:
         raise DataError(f"{path}: human_units={human_units!r}; the human joints' positions must "
                         f"be one of {', '.join(HUMAN_SCALE)} (stored in metres, which the model "
@@ -165,7 +175,8 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
             "sample_rate": float(sample_rate), "human_units": human_units,
             "robot_units": robot_units,
             "window": int(window) if isinstance(window, numbers.Integral) else window,
-            **({"human_units_given": given} if given != "m" else {})}
+            **({"human_units_given": given} if given != "m" else {}),
+            **({"robot_units_given": r_given} if r_given != robot_units else {})}
     _check_meta(meta, str(path))
     # at save time only: files written before this check still load
     nm = str(name)
@@ -196,6 +207,8 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
                                 f"origin (more than {MAX_POSITION:g} m), read as {given}: are the "
                                 "positions millimetres or centimetres? Pass human_units='mm' / "
                                 "'cm' (--human-units) to convert them to metres")
+            r = r * r_scale if r_scale != 1.0 else r
+            _check_robot_range(r, robot_kind, robot_units, r_given, where)
             actions.append(_action_id(action, meta["action_names"], where))
             arrays[f"{split}/{i}/human"], arrays[f"{split}/{i}/robot"] = h, r
         arrays[f"{split}/actions"] = np.asarray(actions, dtype=np.int64)
@@ -207,6 +220,19 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+def _check_robot_range(r: np.ndarray, kind: str, units: str, given: str, where: str) -> None:
+    """Refuse a cartesian robot farther than MAX_POSITION; warn about angles beyond a turn."""
+    far = float(np.abs(r).max())
+    if kind == "cartesian" and far > MAX_POSITION:
+        raise DataError(f"{where}: a robot point is {far:.4g} m from the origin (more than "
+                        f"{MAX_POSITION:g} m), read as {given}: are the points millimetres or "
+                        "centimetres? Pass robot_units='mm' / 'cm' (--robot-units) to convert")
+    if kind == "joints" and units == "rad" and far > MAX_ANGLE:
+        warnings.warn(f"{where}: a robot angle is {far:.4g} rad (more than a full turn), read as "
+                      f"{given}: if the angles are degrees, pass robot_units='deg' "
+                      "(--robot-units deg) to convert them", MoveintWarning, stacklevel=3)
 
 
 def _names(v: Sequence[str]) -> Sequence[str]:

@@ -117,12 +117,16 @@ def min_frames(w: int = WINDOW, factor: float | None = None, stride: int | None 
     return t
 
 
+MAX_POSITION = 10.0  # m: a tracked joint farther from the origin is another unit (mm, cm)
+
+
 def check_trajectory(x: np.ndarray, where: str, columns: int | tuple[int, ...],
                      w: int = WINDOW, factor: float | None = None,
-                     stride: int | None = None) -> np.ndarray:
+                     stride: int | None = None, metres: int = 0) -> np.ndarray:
     """Validate one raw trajectory: numeric, expected trailing shape, finite, long enough for
     one sample (``2w`` frames, counted after resampling by ``factor`` or taking every
-    ``stride``-th frame when given)."""
+    ``stride``-th frame when given); its first ``metres`` columns are positions in metres,
+    within ``MAX_POSITION`` of the origin."""
     try:
         x = np.asarray(x)
         if x.dtype == object:  # equal-length trajectories saved as one (N, T, D) object array
@@ -136,12 +140,18 @@ def check_trajectory(x: np.ndarray, where: str, columns: int | tuple[int, ...],
     if x.ndim != 1 + len(want) or tuple(x.shape[1:]) != want:
         raise DataError(f"{where}: shape {x.shape}, expected (T, {', '.join(map(str, want))}); "
                         "check that the file matches the dataset's layout (`moveint data info`)")
-    bad = ~np.isfinite(x.reshape(len(x), -1))
+    flat = x.reshape(len(x), int(np.prod(want)))  # (T, D); T may be 0
+    bad = ~np.isfinite(flat)
     if bad.any():
         frame, col = np.argwhere(bad)[0]
-        raise DataError(f"{where}: non-finite value ({x.reshape(len(x), -1)[frame, col]}) at "
+        raise DataError(f"{where}: non-finite value ({flat[frame, col]}) at "
                         f"frame {frame}, column {col} ({int(bad.any(1).sum())} bad frames); "
                         "interpolate or drop those frames before training")
+    if metres and len(x) and (far := float(np.abs(flat[:, :metres]).max())) > MAX_POSITION:
+        raise DataError(f"{where}: a position is {far:.4g} from the origin; the file's positions "
+                        f"are metres, and more than {MAX_POSITION:g} m is another unit "
+                        "(millimetres?). Convert the file to metres, or use the upstream file "
+                        "(`moveint data download`)")
     need = min_frames(w, factor, stride)
     if len(x) < need:
         after = ("" if factor is None and stride is None
@@ -176,13 +186,18 @@ def nuisi_like(path: Path, arrays: dict[str, np.ndarray], split: str,
                             "is this the right file for this dataset?") from None
         if len(labels) != len(trajs):
             raise DataError(f"{path}: {len(trajs)} trajectories but {len(labels)} labels")
+        if not np.array_equal(labels, np.round(labels)):
+            k = int(np.flatnonzero(labels != np.round(labels))[0])
+            raise DataError(f"{path}[{split}_labels][{k}] = {labels[k]}: an action id must be a "
+                            "whole number")
         actions = labels.astype(int)
     else:
         actions = _actions(ranges, len(trajs), f"{path}[{split}_data]",
                            arrays.get(f"{split}_labels"))
     out = []
     for i, (x, a) in enumerate(zip(trajs, actions, strict=True)):
-        rec = check_trajectory(x, f"{path}[{split}_data][{i}]", columns, factor=rate_factor)
+        rec = check_trajectory(x, f"{path}[{split}_data][{i}]", columns, factor=rate_factor,
+                               metres=columns)
         x = rec if rate_factor is None else resample(rec, rate_factor)
         # raw: the recording at its own rate (what `moveint play --feed source` streams)
         out.append(Trajectory(human=with_velocity(x[:, :9]), robot=robot(x[:, 9:18]),
@@ -207,7 +222,7 @@ def buetepage_yumi(path: Path, arrays: dict[str, np.ndarray], split: str) -> lis
                        arrays.get(f"{split}_labels"))
     out = []
     for i, (x, a) in enumerate(zip(trajs, actions, strict=True)):
-        x = check_trajectory(x, f"{path}[{split}_data][{i}]", 16, factor=0.2)
+        x = check_trajectory(x, f"{path}[{split}_data][{i}]", 16, factor=0.2, metres=9)
         both = resample(np.concatenate([with_velocity(x[:, :9]), x[:, 9:16]], axis=1), 0.2)
         out.append(Trajectory(human=both[:, :18], robot=both[:, 18:], action=int(a), index=i,
                               raw=x))
