@@ -11,6 +11,10 @@ import moveint
 def test_import_moveint_does_not_import_torch():
     code = "import sys, moveint; assert 'torch' not in sys.modules, 'torch imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+    # nor do the CLI's data commands (seconds of torch import for a listing)
+    code = ("import sys; from moveint.cli import main; main(['data', 'list']); "
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
 
 
 def test_top_level_train_and_evaluate(tmp_path):

@@ -78,6 +78,9 @@ def test_cli_cross_validate_trains_the_setting_and_the_reference_and_prints_pair
     assert record["paired_ratios"]["mean"] == pytest.approx(float(ratio_line[-1]), abs=5e-4)
     rows = [ln.split() for ln in out.splitlines() if ln[:1].isdigit()]
     assert [r[:2] for r in rows] == [["1", "0"], ["2", "0"]] * 2  # reference table, then study
+    heads = [ln for ln in out.splitlines() if ln.startswith("cross-validation on")]
+    assert heads[0].endswith(f"; reference: {ref} (the defaults)")
+    assert heads[1].endswith(f"; setting: {study} (lr 0.001)")
     printed_study_means = [float(r[-1]) for r in rows[2:]]
     assert [r["mean"] for r in record["results"]] == pytest.approx(printed_study_means, abs=5e-5)
 

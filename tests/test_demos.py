@@ -247,8 +247,11 @@ def test_baselines_refuse_an_action_without_training_demonstrations(tmp_path, ca
     for method in ("mild", "buetepage"):
         with pytest.raises(ConfigError, match=r"action\(s\) \['push'\] have no training"):
             get_method(method).fit(str(path), tmp_path / method, epochs=1, progress=False)
-    assert main(["compare", "--dataset", str(path), "--methods", "moveint", "mild", "--seeds",
-                 "0", "--epochs", "1", "--out", str(tmp_path / "runs"), "--jobs", "1"]) == 0
+    from moveint.errors import MoveintWarning
+
+    with pytest.warns(MoveintWarning, match=r"no training trajectory of \['push'\]"):
+        assert main(["compare", "--dataset", str(path), "--methods", "moveint", "mild", "--seeds",
+                     "0", "--epochs", "1", "--out", str(tmp_path / "runs"), "--jobs", "1"]) == 0
     out = capsys.readouterr().out
     assert "note (mild): not compared:" in out and "have no training trajectories" in out
 
@@ -432,3 +435,21 @@ def test_robot_units_are_converted_or_questioned_like_the_humans(tmp_path):
     ds = load(str(path), "train")
     np.testing.assert_allclose(ds[0].robot, np.radians(joints[0][1]), rtol=1e-12)
     assert ds.info.robot_units == "rad"
+
+
+def test_an_action_without_training_demonstrations_is_noted_in_the_scores(tmp_path):
+    from moveint.errors import MoveintWarning
+    from moveint.evaluation.evaluate import evaluate, format_table
+    from moveint.training import TrainConfig, train
+
+    rng = np.random.default_rng(3)
+    path = save_demos(tmp_path / "d.npz", "my-demos", [_demo(0, rng) for _ in range(3)],
+                      [_demo(i % 2, rng) for i in range(2)], action_names=["wave", "push"],
+                      human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    with pytest.warns(MoveintWarning, match=r"no training trajectory of \['push'\]"):
+        run = train(str(path), tmp_path / "run", config=TrainConfig(epochs=1), progress=False,
+                    tensorboard=False)
+    result = evaluate(run, save=False)
+    assert result.unseen == ["push"] and result.to_dict()["unseen_actions"] == ["push"]
+    assert "no training trajectory of ['push']" in format_table(result)
+    assert evaluate(run, "train", save=False).unseen == []

@@ -261,3 +261,23 @@ def test_an_empty_validation_split_is_named_before_the_grid_is_fitted(tmp_path):
     assert not (tmp_path / "r").exists()
     run = fit_hmm_gmr(path, tmp_path / "one", states=[2], shrinkage=[1.0], progress=False)
     assert ck.load_json(run / ck.CONFIG)["selected"]["num_states"] == 2
+
+
+def test_a_finished_run_is_reused_whatever_epochs_says(tmp_path):
+    """EM runs to convergence: `compare --epochs 2` used to leave a 400-'epoch' run out."""
+    from test_demos import _save
+
+    from moveint.evaluation.reproduce import check_reusable, train_seeds
+    from moveint.training.hmm_gmr_method import fit_hmm_gmr
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))
+    run = fit_hmm_gmr(path, tmp_path / "runs" / "my-demos" / "hmm-gmr-seed0", states=[2],
+                      shrinkage=[1.0], progress=False)
+    assert "epochs" not in ck.load_json(run / ck.CONFIG)["train"]
+    check_reusable(run, 0, 2, {"states": [2], "shrinkage": [1.0]}, "hmm-gmr")
+    before = (run / ck.CONFIG).stat().st_mtime_ns
+    assert train_seeds(path, [0], tmp_path / "runs", epochs=2, method="hmm-gmr", log=lambda _: None,
+                       states=[2], shrinkage=[1.0]) == [run]
+    assert (run / ck.CONFIG).stat().st_mtime_ns == before
+    with pytest.raises(ck.CheckpointError, match="seed 0 \\(run\\) vs 1"):
+        check_reusable(run, 1, 400, {}, "hmm-gmr")

@@ -633,8 +633,11 @@ def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
     for a, b in zip(plain, jitter, strict=True):
         assert a.frame == b.frame and not b.filled
         np.testing.assert_array_equal(a.window, b.window)
-    with pytest.raises(ObservationError, match="repeated or out-of-order frame"):
+    with pytest.raises(ObservationError, match="of its slot: a repeated frame"):
         pol.step(frames[0], stamp=stamps[-1])  # the same stamp again: dropped, not counted
+    with pytest.raises(ObservationError, match=r"is 66.7 ms before the previous frame's .*: an "
+                                               "out-of-order frame"):
+        pol.step(frames[0], stamp=stamps[-1] - 2 / rate)  # it used to say "ms after"
     assert pol.step(frames[0], stamp=stamps[-1] + 1 / rate).frame == 60
     with pytest.raises(ObservationError, match="stamp=None after stamped frames"):
         pol.step(frames[0])

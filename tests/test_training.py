@@ -229,7 +229,7 @@ def test_cli_init_from_checks_the_source_first_and_resume_does_not_need_it(tmp_p
     cfg = ck.load_json(run / ck.CONFIG)
     assert cfg["train"]["init_from"] == str(src)
     assert cfg["initialised_from"] == {"run": str(src), "copied": len(_weights(src, ck.BEST)),
-                                       "not_copied": []}
+                                       "not_copied": [], "architecture_taken": []}
     capsys.readouterr()
     assert main(["train", "--resume", str(run), "--out", str(tmp_path / "elsewhere")]) == 2
     assert "drop --out" in capsys.readouterr().err and not (tmp_path / "elsewhere").exists()
@@ -294,3 +294,13 @@ def test_worker_processes_in_a_script_without_main_guard_get_a_clear_error(tmp_p
     assert "finished are on disk" in bare.stderr
     ok = subprocess.run([sys.executable, "guarded.py"], cwd=tmp_path, capture_output=True, text=True)
     assert ok.returncode == 0 and ok.stdout.strip() == "[{'progress': False}, {'progress': False}]"
+
+
+def test_cuda_without_a_gpu_is_a_moveint_error_before_a_run_is_written(tmp_path, capsys):
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    assert main(["train", "--dataset", "synthetic", "--out", str(tmp_path / "r"), "--epochs", "1",
+                 "--device", "cuda", "--no-eval"]) == 2
+    err = capsys.readouterr().err
+    assert "moveint: error: device 'cuda': no CUDA device" in err and "Traceback" not in err
+    assert not (tmp_path / "r").exists()

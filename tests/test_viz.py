@@ -335,7 +335,9 @@ def test_report_paper_columns_only_on_the_published_test_split(pepper_run, data_
     np.savez_compressed(sub / "nuisi" / "traj_data.npz", **arrays)
     with pytest.warns(MoveintWarning) as caught:  # not the published file, nor the run's
         table = format_table(evaluate(pepper_run, "test", sub, save=False))
-    assert {type(w.message) for w in caught} == {UnpublishedDataWarning, DataChangedWarning}
+    # each once (evaluate also reads the train split, for the unseen-action note)
+    assert sorted((type(w.message) for w in caught), key=str) == [DataChangedWarning,
+                                                                  UnpublishedDataWarning]
     assert paper not in table and "parachute 1" in table and "not the published data" in table
     with pytest.warns(MoveintWarning, match="not the published data|it changed since"):
         page = html.unescape(viz.write_report([pepper_run], tmp_path / "sub.html", data_dir=sub,

@@ -234,10 +234,13 @@ def _cross_validate(args: argparse.Namespace) -> None:
         ratios = paired_ratios(results, reference)
         record |= {"against": args.against, "reference": results_to_dict(reference),
                    "paired_ratios": ratios}
-        print(format_results(info.name, info.error_unit, reference) + "\n")
-        print(format_results(info.name, info.error_unit, results, ratios, args.against))
+        changed = ", ".join(f"{k} {v}" for k, v in study.items()) or "the defaults"
+        print(format_results(info.name, info.error_unit, reference,
+                             label=f"reference: {args.against} (the defaults)") + "\n")
+        print(format_results(info.name, info.error_unit, results, ratios, args.against,
+                             label=f"setting: {args.out} ({changed})"))
     else:
-        print(format_results(info.name, info.error_unit, results))
+        print(format_results(info.name, info.error_unit, results, label=f"setting: {args.out}"))
     ck.save_json(Path(args.out) / "crossval.json", record)
     print(f"saved {Path(args.out) / 'crossval.json'}")
 
@@ -335,7 +338,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="refit each seed on all training trajectories (see `train --refit`)")
     rp.set_defaults(func=_reproduce)
 
-    from moveint.evaluation.compare import DEFAULT_METHODS
+    from moveint.evaluation.paper import DEFAULT_METHODS
 
     cp = sub.add_parser("compare", parents=[data_dir],
                         help="Table II rows of every method for one dataset")

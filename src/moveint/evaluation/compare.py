@@ -15,13 +15,10 @@ from pathlib import Path
 from moveint.datasets import info as dataset_info
 from moveint.errors import ConfigError, MoveintError
 from moveint.evaluation.columns import label_width, left, right
-from moveint.evaluation.paper import paper_value
+from moveint.evaluation.paper import DEFAULT_METHODS, PAPER_NAMES, paper_value
 from moveint.evaluation.reproduce import SeedSummary, reproduce
 from moveint.training.methods import method_names
 
-DEFAULT_METHODS = ("moveint", "mild", "buetepage", "hmm-gmr")
-PAPER_NAMES = {"moveint": "MoVEInt", "mild": "MILD", "buetepage": "Bütepage et al.",
-               "hmm-gmr": "HMM-GMR"}
 # What each method is given, with the defaults `compare` trains (as published for the
 # baselines; BASELINES.md): a fair reading of the table needs these next to the numbers.
 PROTOCOL = {

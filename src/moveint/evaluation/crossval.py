@@ -108,8 +108,9 @@ def results_to_dict(results: list[FoldResult]) -> list[dict]:
 
 
 def format_results(dataset: str, unit: str, results: list[FoldResult],
-                   ratios: dict[str, float] | None = None, against: str = "") -> str:
-    """Per-(fold, seed) held-out means per action; with ``ratios``, the paired ratio line."""
+                   ratios: dict[str, float] | None = None, against: str = "", label: str = "") -> str:
+    """Per-(fold, seed) held-out means per action; with ``ratios``, the paired ratio line.
+    ``label`` names the setting in the first line (two tables are printed with --against)."""
     names = [s.action for s in results[0].scores] + ["mean"]
     width = [max(10, cells(a) + 2) for a in names]
 
@@ -117,7 +118,7 @@ def format_results(dataset: str, unit: str, results: list[FoldResult],
         return head + "".join(f"{v:>{n}.{digits}f}" for v, n in zip(values, width, strict=True))
 
     lines = [f"cross-validation on {dataset}'s training trajectories (the test split is not read); "
-             f"Table II measure on each held-out fold ({unit})",
+             f"Table II measure on each held-out fold ({unit})" + (f"; {label}" if label else ""),
              f"{'fold':<6}{'seed':<6}" + "".join(right(a, n) for a, n in zip(names, width, strict=True))]
     lines += [row(f"{r.fold:<6}{r.seed:<6}", [s.mean for s in r.scores] + [r.mean], 4)
               for r in results]

@@ -5,13 +5,14 @@ from __future__ import annotations
 import csv
 import dataclasses
 import os
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from moveint.datasets import InteractionDataset, load_for_run
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, MoveintWarning
 from moveint.evaluation.columns import label_width, left
 from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
 from moveint.evaluation.paper import paper_note, paper_value, published_sha256
@@ -31,6 +32,7 @@ class EvalResult:
     deviation: str = ""  # how the run departs from the published setup (config.json)
     data_file: str | None = None  # the file evaluated on, as read (None: not known)
     data_sha256: str | None = None  # its sha256, as read
+    unseen: list[str] = dataclasses.field(default_factory=list)  # no training trajectory
 
     def paper_note(self) -> str:
         """Why the paper's values do not compare with this result ("" when they do)."""
@@ -42,6 +44,7 @@ class EvalResult:
         return {"run": self.run, "method": self.method, "dataset": self.dataset,
                 "split": self.split, "unit": self.unit, "deviation": self.deviation,
                 "actions": [dataclasses.asdict(s) for s in self.scores],
+                "unseen_actions": self.unseen,
                 "data": {"file": self.data_file, "sha256": self.data_sha256,
                          "published_sha256": published_sha256(self.dataset)}}
 
@@ -67,12 +70,28 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
         raise CheckpointError(f"{run}: model {dims[0]}->{dims[1]} does not fit '{name}' "
                               f"({ds.info.input_dim}->{ds.info.target_dim})")
     preds = [p["robot"] for p in predict_dataset(predictor, ds)]
-    result = EvalResult(str(run), name, split, ds.info.error_unit, score(ds, preds),
+    scores = score(ds, preds)
+    result = EvalResult(str(run), name, split, ds.info.error_unit, scores,
                         cfg.get("method", "moveint"), cfg.get("deviation", ""),
-                        data_file=ds.info.file, data_sha256=ds.info.sha256)
+                        data_file=ds.info.file, data_sha256=ds.info.sha256,
+                        unseen=_unseen(cfg, ds, [s.action for s in scores], data_dir, dataset, run))
     if save:
         save_result(result, run / f"eval_{split}")
     return result
+
+
+def _unseen(cfg: dict, ds: InteractionDataset, scored: list[str], data_dir: str | os.PathLike | None,
+            dataset: str | None, run: Path) -> list[str]:
+    """Scored actions the run had no training trajectory of (a score of an unseen action)."""
+    if ds.split == "train":
+        return []
+    fit = (cfg.get("splits") or {}).get("fit")
+    with warnings.catch_warnings():  # the same file: its warnings were given for the split
+        warnings.simplefilter("ignore", MoveintWarning)
+        train = load_for_run(cfg, "train", data_dir, dataset, run)
+    seen = ({int(train.actions[i]) for i in range(len(train)) if train[i].index in set(fit)}
+            if fit is not None else set(int(a) for a in train.actions))
+    return [a for a in scored if ds.info.action_names.index(a) not in seen]
 
 
 def _paper(result: EvalResult, action: str) -> tuple[float, float] | None:
@@ -114,6 +133,9 @@ def format_table(result: EvalResult) -> str:
             ratio = f"{s.mean / p[0]:.2f}" if p else "-"
             lines.append(f"{left(s.action, n)}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
                          f"{s.windows:>9}")
+    if result.unseen:
+        lines.append(f"note: the run had no training trajectory of {result.unseen}: those rows "
+                     "score actions the model never saw")
     if result.deviation:
         lines.append(f"deviation from the published setup: {result.deviation}")
     return "\n".join(lines)

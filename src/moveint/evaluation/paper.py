@@ -11,6 +11,12 @@ from collections.abc import Mapping
 # the published files' facts live with the data (PROTOCOL.md §1); re-exported for callers here
 from moveint.datasets.registry import published_counts, published_sha256
 
+# the methods of Table II that `compare` runs, and their names as the paper prints them (kept
+# here, without torch, so the CLI's parser does not import the training code)
+DEFAULT_METHODS = ("moveint", "mild", "buetepage", "hmm-gmr")
+PAPER_NAMES = {"moveint": "MoVEInt", "mild": "MILD", "buetepage": "Bütepage et al.",
+               "hmm-gmr": "HMM-GMR"}
+
 METHODS = ("mild", "buetepage", "moveint")
 
 _W, _H, _R, _P = "wave", "handshake", "rocket", "parachute"

@@ -46,11 +46,15 @@ def _fit_one(method: str, dataset: str, run: str, seed: int, epochs: int,
     return run
 
 
-def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any]) -> None:
+def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any], method: str = "moveint"
+                   ) -> None:
     """Raise unless ``run`` was trained with ``seed``, ``epochs`` and the settings ``kw`` (those
-    it records): checked before any worker starts; the method's fit checks every setting."""
+    it records, except what ``method`` ignores): checked before any worker starts; the method's
+    fit checks every setting."""
+    asked = {"seed": seed, "epochs": epochs, **kw}
+    ignored = set(get_method(method).ignores)
     ck.check_settings(run, ck.load_json(run / ck.CONFIG).get("train", {}),
-                      {"seed": seed, "epochs": epochs, **kw})
+                      {k: v for k, v in asked.items() if k not in ignored})
 
 
 def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
@@ -62,7 +66,7 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
     dd = None if data_dir is None else str(data_dir)
     for seed, run in zip(seeds, runs, strict=True):
         if (run / ck.CONFIG).exists():
-            check_reusable(run, seed, epochs, kw)
+            check_reusable(run, seed, epochs, kw, method)
             if _is_finished(run):
                 # the method's own fit checks every training setting of the run against the
                 # defaults this call implies (a run trained with another lr is refused) and

@@ -85,13 +85,14 @@ class StepResult:
     warming_up: bool  # fewer than w model frames seen since the start
     held: bool  # this frame was missing / not finite (or the model output was): command held
     updated: bool  # a new prediction was made on this frame
-    frame: int  # index of this observation since reset()
+    frame: int  # 0-based index of this observation since reset() (frame 59 is the 60th)
     steps: int  # model steps since reset(); the latest prediction is window steps - 1
     filled: int = 0  # missing frames filled by interpolation before this one
     restarted: bool = False  # a gap longer than max_gap restarted the window on this frame
     clamped: bool = False  # the command hit a joint limit
     rate_limited: bool = False  # the command change was limited by max_delta
-    reason: str = ""  # why it was held: "missing", "non-finite", "model output non-finite"
+    reason: str = ""  # why it was held: "missing", "non-finite", "jump", "rejected",
+    # "dropped (stamp)", "model output non-finite"
     out: np.ndarray | None = field(default=None, repr=False)  # raw model output (see StepFunction)
     dims: tuple[int, ...] = field(default=(), repr=False)  # w, R, N, then split offsets
 
@@ -127,7 +128,11 @@ class StepResult:
 
 @dataclass
 class PolicyOptions:
-    """Optional behaviour of ``ReactivePolicy`` (all off by default except the joint limits).
+    """Optional behaviour of ``ReactivePolicy``, given to ``from_run`` as keywords.
+
+    On by default: the joint limits, the unit and convention checks, gap handling
+    (``max_gap``) and the glitch guard (``max_speed``); off: start detection, smoothing, the rate
+    limit. See docs/runtime.md for each.
 
     Checked on creation: a value of the wrong kind (NaN, negative, non-integer count) raises
     ``ConfigError`` naming the option and the expected form.
@@ -467,12 +472,14 @@ class ReactivePolicy:
         if slots <= 0:
             if t >= self._stamp - (gap + 1) / rate:
                 self._stale = 0
+                where = (f"{1e3 * (self._stamp - t):.1f} ms before the previous frame's "
+                         f"{self._stamp!r} s: an out-of-order frame" if t < self._stamp else
+                         f"{1e3 * (t - self._stamp):.1f} ms after the previous frame's "
+                         f"{self._stamp!r} s, within half a frame period ({1e3 / rate:.1f} ms at "
+                         f"input_rate {rate:g} Hz) of its slot: a repeated frame")
                 raise ObservationError(
-                    f"stamp {t!r} s is {1e3 * (t - self._stamp):.1f} ms after the previous "
-                    f"frame's {self._stamp!r} s, within half a frame period ({1e3 / rate:.1f} ms "
-                    f"at input_rate {rate:g} Hz) of its slot or before it: a repeated or "
-                    "out-of-order frame, or frames faster than input_rate. It was dropped (not "
-                    "counted as a missing frame: its slot is taken)")
+                    f"stamp {t!r} s is {where}, or frames faster than input_rate. It was dropped "
+                    "(not counted as a missing frame: its slot is taken)")
             self._stale += 1
             if self._stale < STALE_FRAMES:
                 raise ObservationError(

@@ -86,12 +86,12 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
          shrinkage: tuple[float, ...] | list[float], val_fraction: float, val_seed: int,
          model_kw: dict[str, Any]) -> Path:
     ds = load(dataset, "train", data_dir)
-    train = {"seed": seed, "epochs": epochs, "states": [int(k) for k in states],
+    train = {"seed": seed, "states": [int(k) for k in states],  # epochs: EM runs to convergence
              "shrinkage": [float(s) for s in shrinkage], "val_fraction": val_fraction,
              "val_seed": val_seed}
     saved = ck.existing_run(run, "hmm-gmr", ds.info, resume)
-    if saved is not None:
-        ck.check_settings(run, saved["train"], train)
+    if saved is not None:  # runs written before epochs was dropped from the record hold one
+        ck.check_settings(run, {k: v for k, v in saved["train"].items() if k != "epochs"}, train)
         if (run / ck.STATE).exists() and ck.load_state(run / ck.STATE).get("finished"):
             return run
         train = saved["train"]
@@ -175,6 +175,6 @@ def load_hmm_gmr(run_dir: str | os.PathLike) -> HMMGMRPredictor:
 
 register(Method("hmm-gmr", "Classic HMM-GMR in observation space: one HMM over [human window; "
                 "robot window], online forward variable, GMR (no networks)", fit_hmm_gmr,
-                load_hmm_gmr))
+                load_hmm_gmr, ignores=("epochs",)))
 
 __all__ = ["HMMGMRPredictor", "fit_hmm_gmr", "load_hmm_gmr", "validation_error"]

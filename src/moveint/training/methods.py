@@ -44,6 +44,9 @@ class Method:
     # fit(dataset, run_dir, *, seed, epochs, data_dir, resume, progress) -> run_dir
     fit: Callable[..., Path]
     load: Callable[[Path], Predictor]
+    # fit() arguments that do not change what it learns (HMM-GMR's EM runs to convergence:
+    # epochs), so a finished run is re-used whatever they are
+    ignores: tuple[str, ...] = ()
 
 
 _METHODS: dict[str, Method] = {}

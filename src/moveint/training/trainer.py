@@ -272,7 +272,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     torch.set_num_threads(config.num_threads)
     device = config.device
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise RuntimeError("--device cuda was given but no CUDA device is available")
+        raise ConfigError(f"device {device!r}: no CUDA device is available here (this PyTorch "
+                          f"{torch.__version__} build sees none); train with --device cpu")
 
     n_epochs = config.epochs
     fit, val = split_validation(ds, config.val_fraction, config.val_seed)
@@ -281,6 +282,11 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             f"'{ds.name}': val_fraction {config.val_fraction} holds out no trajectory "
             f"({hold_out_rule(ds)}), so patience / refit have nothing to select on. "
             "Drop them, or record more demonstrations.")
+    absent = [n for a, n in enumerate(ds.info.action_names) if not np.any(ds.actions == a)]
+    if absent:
+        warnings.warn(f"'{ds.name}': no training trajectory of {absent}; the model never sees "
+                      "those actions, and their test scores say so (evaluate notes them)",
+                      MoveintWarning, stacklevel=2)
     if config.val_fraction > 0:
         _warn_thin_validation(ds, val, config.val_fraction)
     init_record, init_weights = None, None
@@ -397,7 +403,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                                 bc=f"{terms_mean['recon_bc']:.3g}",
                                 vae=f"{terms_mean['recon_vae']:.3g}",
                                 kl=f"{terms_mean['kl']:.3g}", sep=f"{terms_mean['sep']:.3g}",
-                                val=f"{val_err:.3g}", refresh=False)
+                                **({"val": f"{val_err:.3g}"} if len(val) else {}),  # no nan
+                                refresh=False)
                 bar.update(1)
             if stop:
                 break
