@@ -304,3 +304,13 @@ def test_cuda_without_a_gpu_is_a_moveint_error_before_a_run_is_written(tmp_path,
     err = capsys.readouterr().err
     assert "moveint: error: device 'cuda': no CUDA device" in err and "Traceback" not in err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_very_long_trajectory_is_warned_about_before_memory_runs_out(tmp_path, monkeypatch):
+    import moveint.training.trainer as tr
+    from moveint.errors import MoveintWarning
+
+    monkeypatch.setattr(tr, "LONG_TRAJECTORY", 50)  # synthetic trajectories are ~100 frames
+    with pytest.warns(MoveintWarning, match=r"has \d+ frames; a step keeps all its windows"):
+        train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
+              tensorboard=False)

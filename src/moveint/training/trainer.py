@@ -145,6 +145,8 @@ def matching_weights(net: MoVEInt, source: Path) -> dict[str, torch.Tensor]:
     return {k: weights[k] for k in taken}
 
 
+LONG_TRAJECTORY = 20_000  # frames (11 min at 30 Hz; the published ones have < 1000)
+
 # what makes the network the function it is; fine-tuning keeps it (the loss settings, the
 # input and target sizes and the dataset are the new run's own)
 ARCHITECTURE = ("hidden", "latent_dim", "num_components", "activation", "head_activation",
@@ -282,6 +284,13 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             f"'{ds.name}': val_fraction {config.val_fraction} holds out no trajectory "
             f"({hold_out_rule(ds)}), so patience / refit have nothing to select on. "
             "Drop them, or record more demonstrations.")
+    longest = max(ds, key=lambda t: t.length)
+    if longest.length > LONG_TRAJECTORY:  # one optimizer step holds every window of a trajectory
+        warnings.warn(f"'{ds.name}': training trajectory {longest.index} has {longest.length} "
+                      f"frames; a step keeps all its windows' activations (about 12 kB each: "
+                      f"~{longest.length * 12e-6:.1f} GB here). Cut long recordings into single "
+                      "interactions (as the published datasets are) if memory runs out",
+                      MoveintWarning, stacklevel=2)
     absent = [n for a, n in enumerate(ds.info.action_names) if not np.any(ds.actions == a)]
     if absent:
         warnings.warn(f"'{ds.name}': no training trajectory of {absent}; the model never sees "
