@@ -177,3 +177,17 @@ def test_binary_file_is_named(tmp_path):
     (tmp_path / "x.csv").write_bytes(b"\x00" * 64)
     with pytest.raises(DataError, match=r"x\.csv: not a text CSV file \(it holds NUL bytes\)"):
         read_csv(tmp_path / "x.csv", JOINTS, ROBOT)
+
+
+def test_delimiter_is_the_one_that_splits_the_header_most(tmp_path):
+    human, robot = _recording(40, 3)
+    path = tmp_path / "semi.csv"
+    _write(path, human, robot, sep=";")
+    text = path.read_text().replace("time;", "time, s;", 1)  # a comma inside a column name
+    path.write_text(text.replace(".", ","))  # and decimal commas, as such spreadsheets write
+    h, r = read_csv(path, JOINTS, ROBOT)
+    np.testing.assert_allclose(h, human, rtol=1e-12)
+    np.testing.assert_allclose(r, robot, rtol=1e-12)
+    _write(path, human, robot, sep=" ")
+    with pytest.raises(DataError, match=r"semi\.csv: the header is one column .*seems to use ' '"):
+        read_csv(path, JOINTS, ROBOT)

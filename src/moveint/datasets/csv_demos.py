@@ -83,6 +83,13 @@ def _decode(raw: bytes, path: Path) -> str:
         return raw.decode("cp1252", errors="replace")
 
 
+def _delimiter(header: str) -> str:
+    """The one of ',', ';', tab that splits the header into the most fields (ties: ','), so a
+    ';' file whose column names hold a comma ("time, s") is still read as ';'."""
+    counts = {d: len(next(csv.reader([header], delimiter=d))) for d in (",", ";", "\t")}
+    return max(counts, key=lambda d: (counts[d], d == ","))
+
+
 def _filled(cells: Sequence[str]) -> int:
     """Fields up to the last non-empty one (spreadsheets pad rows with trailing delimiters)."""
     n = len(cells)
@@ -103,14 +110,15 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
     lines = [ln for ln in text.splitlines() if ln.strip()]  # blank lines carry no frame
     if len(lines) < 2:
         raise DataError(f"{path}: needs a header row and at least one frame, has {len(lines)} line(s)")
-    try:
-        dialect = csv.Sniffer().sniff(lines[0], delimiters=",;\t")
-    except csv.Error:
-        dialect = csv.excel  # one column, or commas: the default
+    delimiter = _delimiter(lines[0])
     # with ';' or tab between fields, a ',' in a value is a decimal comma (European spreadsheets)
-    decimal_comma = dialect.delimiter != ","
-    rows = [r for r in csv.reader(lines, dialect) if any(c.strip() for c in r)]
+    decimal_comma = delimiter != ","
+    rows = [r for r in csv.reader(lines, delimiter=delimiter) if any(c.strip() for c in r)]
     names = rows[0]
+    if len(names) == 1 and (other := next((d for d in (" ", "|", ":") if d in names[0].strip()), None)):
+        raise DataError(f"{path}: the header is one column ({names[0][:60]!r}); fields must be "
+                        f"separated by ',', ';' or a tab, and this file seems to use {other!r}. "
+                        "Re-export it as CSV")
     header: dict[str, int] = {}
     dupes: dict[str, list[int]] = {}
     for i, h in enumerate(names):
