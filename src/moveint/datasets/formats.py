@@ -246,8 +246,10 @@ def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Tra
     out = []
     for i in range(data.shape[1]):
         where = f"{path}[{split}_data][:, {i}]"
-        giver = check_trajectory(data[0, i], where + " (giver)", (len(names), 3), stride=4)
-        receiver = check_trajectory(data[1, i], where + " (receiver)", (len(names), 3), stride=4)
+        giver = check_trajectory(data[0, i], where + " (giver)", (len(names), 3), stride=4,
+                                 metres=3 * len(names))
+        receiver = check_trajectory(data[1, i], where + " (receiver)", (len(names), 3), stride=4,
+                                    metres=3 * len(names))
         if len(giver) != len(receiver):
             raise DataError(f"{where}: giver has {len(giver)} frames, receiver {len(receiver)}")
         g = giver[::4, cols].reshape(-1, 18)
