@@ -13,7 +13,7 @@ import torch
 from moveint import activations as acts
 from moveint.datasets import load, registry
 from moveint.datasets.transforms import resample, with_velocity
-from moveint.errors import ConfigError, MoveintError
+from moveint.errors import ConfigError, MoveintError, MoveintWarning
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.runtime import (
     PEPPER_RIGHT_ARM_LIMITS,
@@ -313,6 +313,7 @@ def test_missing_and_nonfinite_frames_are_held_and_filled(tmp_path, backend):
     assert np.isfinite(policy.hidden_state).all()
 
 
+@pytest.mark.filterwarnings("ignore:the matrix subclass:PendingDeprecationWarning")
 def test_reused_observation_buffer_and_read_only_results(tmp_path):
     """Robot loops reuse one array for every frame: the policy must not alias it."""
     run = random_run(tmp_path)
@@ -325,6 +326,21 @@ def test_reused_observation_buffer_and_read_only_results(tmp_path):
         buf[:] = f
         out.append(pol.step(buf))
     np.testing.assert_array_equal(out[-1].window, ref[-1].window)
+    # the same through buffer views (ROS float64[] fields are array.array) and a subclass
+    import array
+
+    for wrap in (memoryview, lambda b: array.array("d", b.tobytes()), np.matrix):
+        pol.reset()
+        shared = array.array("d", [0.0] * 9)
+        got = []
+        for f in frames:
+            buf[:] = f
+            obs = wrap(buf)
+            if isinstance(obs, array.array):  # one array.array reused, as a message field
+                shared[:] = obs
+                obs = shared
+            got.append(pol.step(obs))
+        np.testing.assert_array_equal(got[-1].window, ref[-1].window)
     with pytest.raises(ValueError, match="read-only"):
         out[-1].command[0] = 1.0
     with pytest.raises(ValueError, match="read-only"):
@@ -349,7 +365,8 @@ def test_wrong_length_observation_names_the_layout(tmp_path):
     with pytest.raises(ObservationError, match="not numeric"):
         policy.step(["a"] * 9)
     # text that numpy would parse, and booleans numpy would read as 1.0, are not positions
-    for bad in (["0.1"] * 9, np.array(["0.1"] * 9), [True] * 9, np.array([0.1] * 8 + ["0.1"], object)):
+    for bad in (["0.1"] * 9, np.array(["0.1"] * 9), [True] * 9, np.array([0.1] * 8 + ["0.1"], object),
+                [True] + [0.1] * 8, [[0.1, 0.2, np.True_]] * 3):
         with pytest.raises(ObservationError, match="not numeric"):
             policy.step(bad)
     with pytest.raises(ObservationError, match="numbers"):
@@ -389,7 +406,8 @@ def test_command_smoothing_rate_limit_and_pepper_limits(tmp_path):
     hi = np.array([v[1] for v in PEPPER_RIGHT_ARM_LIMITS.values()])
     s, d = 0.6, 0.002
     pol = ReactivePolicy.from_run(run, FAST[0], smoothing=s, max_delta=d)  # default: Pepper limits
-    out = pol.run(frames)
+    with pytest.warns(MoveintWarning, match="this first command has none"):  # nothing to limit from
+        out = pol.run(frames)
     cmds = [r.command for r in out if r.command is not None]
     assert all(((c >= lo) & (c <= hi)).all() for c in cmds)
     assert any(r.clamped for r in out) == any(((r.raw_command < lo) | (r.raw_command > hi)).any()
@@ -516,7 +534,8 @@ def test_policy_options_checked_against_the_dataset(tmp_path):
     # accepted: numpy scalars, per-joint values, inf = no rate limit on that joint
     pol = ReactivePolicy.from_run(run, FAST[0], max_gap=np.int64(3), limits=None,
                                   max_delta=[0.01, np.inf, np.float64(0.01), 0.01])
-    cmds = np.stack([r.command for r in pol.run(arm_motion(40) * 3.0) if r.command is not None])
+    with pytest.warns(MoveintWarning, match="this first command has none"):
+        cmds = np.stack([r.command for r in pol.run(arm_motion(40) * 3.0) if r.command is not None])
     assert np.abs(np.diff(cmds[:, [0, 2, 3]], axis=0)).max() <= 0.01 + 1e-12
 
 
@@ -593,6 +612,9 @@ def test_readme_robot_example_runs(tmp_path):
     sent: list[np.ndarray] = []
 
     class Robot:
+        def joint_angles(self) -> np.ndarray:
+            return np.array([1.0, -0.2, 1.0, 0.3])
+
         def send(self, cmd: np.ndarray) -> None:
             assert cmd is not None and np.isfinite(cmd).all()
             sent.append(cmd)
@@ -801,7 +823,8 @@ def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
     assert r.clamped and (r.command >= lo).all() and (r.command <= hi).all()
     assert r.command[1] == PEPPER_RIGHT_ARM_LIMITS["RShoulderRoll"][1]
     pol = ReactivePolicy.from_run(run, FAST[0], max_delta=0.005)
-    pol.run(arm_motion(40))
+    with pytest.warns(MoveintWarning, match="this first command has none"):  # once per policy
+        pol.run(arm_motion(40))
     last = pol.step(arm_motion(41)[-1]).command
     pol.reset()
     first = next(r for r in pol.run(arm_motion(40, seed=3) + 0.3) if r.updated)
@@ -809,6 +832,7 @@ def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
     pose = np.array([0.5, -0.5, 0.5, 0.5])
     for init in (None, [0.0, -0.5, 0.0, 0.5]):  # with initial_command too (it was ignored then)
         pol = ReactivePolicy.from_run(run, FAST[0], max_delta=0.005, initial_command=init)
+        pol.reset(command=pose)  # before the first prediction too: nothing to warn about
         pol.run(arm_motion(40))
         pol.reset(command=pose)
         res = pol.run(arm_motion(40))

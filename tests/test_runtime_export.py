@@ -7,10 +7,10 @@ import shutil
 import numpy as np
 import pytest
 import torch
-from test_runtime import assert_steps_without_torch, batch, random_run, run_cli, trained_run
+from test_runtime import arm_motion, assert_steps_without_torch, batch, random_run, run_cli, trained_run
 
 from moveint.datasets import load
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, MoveintWarning
 from moveint.runtime import PEPPER_RIGHT_ARM_LIMITS, ReactivePolicy
 from moveint.runtime.export import ONNX_FILE, onnx_metadata
 from moveint.runtime.torch_step import StepModule
@@ -145,8 +145,10 @@ def test_exported_command_is_clamped_and_self_describing(exported, data_dir):
 def test_onnx_backend_matches_numpy_with_post_processing(exported, data_dir):
     frames = load("nuisi-pepper", "test", data_dir)[3].human[:, :9]
     opts = {"smoothing": 0.3, "max_delta": 0.002}
-    ref = ReactivePolicy.from_run(exported, "numpy", **opts).run(frames)
-    got = ReactivePolicy.from_run(exported, "onnx", **opts).run(frames)
+    with pytest.warns(MoveintWarning, match="this first command has none"):
+        ref = ReactivePolicy.from_run(exported, "numpy", **opts).run(frames)
+    with pytest.warns(MoveintWarning, match="this first command has none"):
+        got = ReactivePolicy.from_run(exported, "onnx", **opts).run(frames)
     assert any(r.rate_limited for r in ref)
     for a, b in zip(got, ref, strict=True):
         assert (a.updated, a.rate_limited) == (b.updated, b.rate_limited)
@@ -172,6 +174,14 @@ def test_export_clamps_to_custom_limits(tmp_path):
                                          "h": np.zeros(15, np.float32)})
         assert 0.1 <= cmd[3] <= 0.2
         np.testing.assert_array_equal(cmd[:3], robot[0, :3])
+    # the onnx backend clamps to the file's limits (it used the dataset default, silently)
+    policy = ReactivePolicy.from_run(run, "onnx", onnx_path=path)
+    lo, hi = policy.limits
+    assert (lo[3], hi[3]) == (0.1, 0.2) and np.isneginf(lo[2]) and np.isposinf(hi[2])
+    out = policy.run(arm_motion(40))
+    assert all(0.1 <= r.command[3] <= 0.2 for r in out if r.command is not None)
+    with pytest.warns(MoveintWarning, match="exported with limits .* clamps to the given ones"):
+        ReactivePolicy.from_run(run, "onnx", onnx_path=path, limits=None)
 
 
 def test_cli_export_takes_limits(tmp_path, capsys):

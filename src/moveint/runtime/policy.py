@@ -16,6 +16,7 @@ command is the first predicted frame. The stream, its rates, gaps and options ar
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import sys
@@ -213,6 +214,13 @@ def _caller() -> int:
     return level
 
 
+def _same_limits(a: tuple[np.ndarray, np.ndarray] | None,
+                 b: tuple[np.ndarray, np.ndarray] | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+
+
 def _finite(v: object) -> bool:
     return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool) \
         and math.isfinite(v)
@@ -303,6 +311,7 @@ class ReactivePolicy:
                                   f"{d + n * d + n + model.hidden_size} for {info.name}")
         empty = np.zeros(0)
         self._max_delta = empty if self.max_delta is None else self.max_delta
+        self._warned_first = False  # the unlimited-first-command warning (once)
         self._lo, self._hi = (empty, empty) if self.limits is None else self.limits
         self._post = bool(opts.smoothing or self.max_delta is not None or self.limits is not None)
         self._split = (d, d + n * d, d + n * d + n)
@@ -334,8 +343,18 @@ class ReactivePolicy:
         run = Path(run_dir)
         opts = PolicyOptions(**options)
         step, cfg = _make_backend(backend, run, weights, onnx_path)
-        return cls(step, registry.info_for_run(cfg), cfg["model"], opts,
-                   cfg.get("observation_stats"))
+        info = registry.info_for_run(cfg)
+        exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
+        if exported is not None:
+            file_limits = parse_limits(json.loads(exported), info)
+            if "limits" not in options:  # the limits chosen at export, not the dataset default
+                opts = dataclasses.replace(opts, limits=json.loads(exported))
+            elif not _same_limits(parse_limits(opts.limits, info), file_limits):
+                warnings.warn(f"{onnx_path or run}: exported with limits {exported}, but "
+                              f"limits={opts.limits!r} was given: the policy clamps to the "
+                              "given ones (it post-processes robot[0], not the file's "
+                              "command)", MoveintWarning, stacklevel=2)
+        return cls(step, info, cfg["model"], opts, cfg.get("observation_stats"))
 
     # -- state ---------------------------------------------------------------------------------
     def reset(self, command: Sequence[float] | None = None) -> None:
@@ -701,6 +720,13 @@ class ReactivePolicy:
         if not self._post:
             self._cmd = raw  # read-only view of the model output
             return False, False
+        if prev is None and self.max_delta is not None and not self._warned_first:
+            self._warned_first = True  # once per policy: the loop's first command
+            warnings.warn(f"{self.info.name}: max_delta limits each command's change from the "
+                          "previous one, but this first command has none: it is sent as "
+                          "predicted. Give the robot's pose: initial_command=... in from_run, "
+                          "or reset(command=pose) at the start of each interaction",
+                          MoveintWarning, stacklevel=_caller())
         cmd = np.empty(self.frame_dim)
         flags = post_command(raw, raw if prev is None else prev, prev is not None,
                              self.options.smoothing, self._max_delta, self._lo, self._hi, cmd)

@@ -74,19 +74,32 @@ class BodyFrame:
         return ((joints[:3] * self.scale - self.offset) @ self.rotation.T).ravel()
 
 
+_NOT_NUMBERS = frozenset({bool, np.bool_, str, bytes})
+_NESTED = frozenset({list, tuple})
+
+
 def numbers(v: object) -> np.ndarray:
-    """``v`` as a float64 array (a copy). Text and booleans are refused with ``TypeError``:
-    numpy would parse ``"0.1"`` and read ``True`` as 1.0, and neither is a tracked position."""
-    if isinstance(v, np.ndarray) and v.dtype.kind in "fiu":  # the streaming fast path
-        return v.astype(np.float64)  # a copy: callers may reuse their buffer
+    """``v`` as a new float64 ndarray (always a copy: a caller's buffer, memoryview or
+    ``array.array`` is reused for the next frame). Text and booleans are refused with
+    ``TypeError``: numpy would parse ``"0.1"`` and read ``True`` as 1.0, and neither is a
+    tracked position."""
+    if type(v) is np.ndarray and v.dtype.kind in "fiu":  # the streaming fast path
+        return v.astype(np.float64)
     if isinstance(v, str | bytes):
         raise TypeError(f"{v!r:.40} is text")
+    if isinstance(v, list | tuple):  # numpy turns [True, 0.1] into [1.0, 0.1]
+        kinds = set(map(type, v))
+        if kinds & _NESTED:  # (joints, 3) as lists: look at the elements
+            kinds = set(map(type, np.asarray(v, dtype=object).reshape(-1)))
+        if kinds & _NOT_NUMBERS:
+            raise TypeError(f"{v!r:.40} holds text or booleans, not numbers")
     raw = np.asarray(v)
     if raw.dtype.kind in "USb" or (raw.dtype.kind == "O" and any(
             isinstance(x, str | bytes | bool | np.bool_) for x in raw.reshape(-1))):
         raise TypeError(f"{v!r:.40} holds text or booleans, not numbers")
-    # copy only what may be the caller's buffer (a list was already converted)
-    return np.array(raw, dtype=np.float64, copy=True if raw is v else None)
+    if isinstance(v, list | tuple):  # converted into new memory already
+        return raw.astype(np.float64, copy=False)
+    return np.array(raw, dtype=np.float64)  # a copy, and a plain ndarray (not a subclass)
 
 
 def skeleton_array(joints: Mapping[str, Sequence[float]] | np.ndarray | None,
