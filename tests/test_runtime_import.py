@@ -348,6 +348,19 @@ def test_damaged_files_are_refused_not_imported_as_garbage(tmp_path):
                        in str(w.message) for w in caught)
 
 
+def test_checkpoints_saved_without_crcs_still_import(tmp_path):
+    """torch >= 2.6 can skip the CRCs (serialization config compute_crc32=False): stored as 0."""
+    from torch.utils.serialization import config
+
+    config.save.compute_crc32 = False
+    try:
+        write_original(tmp_path / "nocrc.pth")
+    finally:
+        config.save.compute_crc32 = True
+    run = import_checkpoint(tmp_path / "nocrc.pth", None, tmp_path / "run")
+    assert (run / "model.safetensors").is_file()
+
+
 def test_files_that_are_not_checkpoints_get_the_right_diagnosis(tmp_path):
     from safetensors.torch import save_file
 
@@ -357,13 +370,19 @@ def test_files_that_are_not_checkpoints_get_the_right_diagnosis(tmp_path):
     model = OriginalLayout(90, 20)
     ck = {"model": model.state_dict(), "args": argparse.Namespace(dataset="NuiSIPepper")}
     torch.save(ck, tmp_path / "p4.pth", pickle_protocol=4)
+    torch.save(ck, tmp_path / "p0.pth", pickle_protocol=0, _use_new_zipfile_serialization=False)
+    torch.save(ck, tmp_path / "zip.pth")
+    whole = (tmp_path / "zip.pth").read_bytes()
+    (tmp_path / "zip_cut.pth").write_bytes(whole[: len(whole) // 2])  # an interrupted download
     torch.save(ck, tmp_path / "legacy_cut.pth", _use_new_zipfile_serialization=False)
     data = (tmp_path / "legacy_cut.pth").read_bytes()
     (tmp_path / "legacy_cut.pth").write_bytes(data[: len(data) // 3])
     for name, pattern in (("text.pth", r"not a PyTorch checkpoint \(it starts with b'hello"),
                           ("config.pth", "not a PyTorch checkpoint"),
                           ("model.safetensors", "a safetensors weights file"),
-                          ("p4.pth", "pickle protocol 4 or 5"),
+                          ("p4.pth", "pickle protocol other than torch's default 2"),
+                          ("p0.pth", "pickle protocol 0"),
+                          ("zip_cut.pth", "a truncated or damaged zip archive"),
                           ("legacy_cut.pth", "not a readable PyTorch checkpoint")):
         with pytest.raises(CheckpointError, match=pattern) as exc:
             import_checkpoint(tmp_path / name, "nuisi-pepper", tmp_path / "r")

@@ -52,28 +52,53 @@ ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
                               *(type(np.dtype(c)) for c in "?bhilqBHILQefdgUS")]
 
 
+# torch's legacy format begins with a pickled magic number; protocol 0 writes it as text
+_LEGACY_MAGIC_P0 = b"L119547037146038801333356"
+
+
 def _not_a_checkpoint(path: Path) -> str | None:
     """Why ``path`` cannot be an intact ``torch.save`` file, from its bytes; None if it may be."""
     with path.open("rb") as f:
-        head = f.read(16)
+        head = f.read(32)
+    if head[:4] == b"PK\x03\x04" and not zipfile.is_zipfile(path):
+        return "a truncated or damaged zip archive (an interrupted download?); download it again"
     if zipfile.is_zipfile(path):
         try:
             with zipfile.ZipFile(path) as z:
                 if not any(n.endswith("data.pkl") for n in z.namelist()):
                     return None  # an .npz or another archive: torch.load names it
-                bad = z.testzip()  # torch.load does not check the CRCs: flipped bytes load
+                bad = _bad_crc(z)  # torch.load does not check the CRCs: flipped bytes load
         except (zipfile.BadZipFile, OSError, EOFError) as exc:
             return f"a damaged zip archive ({exc}); download or copy it again"
         return (f"damaged: member {bad!r} fails its CRC check (a broken download or copy); "
                 "download or copy it again") if bad else None
+    if head.startswith(_LEGACY_MAGIC_P0):
+        return ("written with pickle protocol 0 (torch.save(..., pickle_protocol=0)), which "
+                "torch's safe loader cannot read. If you trust the file, re-save it with the "
+                "default protocol: torch.save(torch.load(f, weights_only=False), f2)")
+    if head and all(32 <= b < 127 or b in b"\t\r\n" for b in head[:16]):  # text, JSON, ...
+        return f"not a PyTorch checkpoint (it starts with {head[:12]!r}: text)"
     if len(head) >= 9 and head[8:9] == b"{" and struct.unpack("<Q", head[:8])[0] < 100_000_000:
         run = path.parent if (path.parent / ck.CONFIG).exists() else None
         return ("a safetensors weights file (moveint writes these as model.safetensors); an "
                 "original-code checkpoint is a torch.save file. For moveint's own weights, use "
                 "the run directory as it is" + (f": `moveint evaluate {run}`" if run else "")
                 + "; nothing to import")
-    if head[:1] != b"\x80":  # every pickle protocol >= 2 starts with PROTO
-        return f"not a PyTorch checkpoint (it starts with {head[:8]!r}, not a pickle)"
+    return None
+
+
+def _bad_crc(z: zipfile.ZipFile) -> str | None:
+    """The first member whose data does not match its CRC-32; members stored with CRC 0 are
+    skipped (torch.save with serialization config compute_crc32=False writes those)."""
+    for info in z.infolist():
+        if info.CRC == 0:
+            continue
+        try:
+            with z.open(info) as f:
+                while f.read(1 << 20):
+                    pass
+        except zipfile.BadZipFile:
+            return info.filename
     return None
 
 
@@ -91,11 +116,12 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
             warnings.filterwarnings("ignore", "Detected pickle protocol", UserWarning)
             obj = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        if "Unsupported operand" in str(exc):  # FRAME etc.: torch's safe unpickler reads protocol 2
+        if "Unsupported operand" in str(exc):  # torch's safe unpickler reads protocol 2 only
             raise CheckpointError(
-                f"{path}: written with pickle protocol 4 or 5 (torch.save(..., pickle_protocol=4)),"
-                " which torch's safe loader cannot read. If you trust the file, re-save it with "
-                "the default protocol: torch.save(torch.load(f, weights_only=False), f2)") from None
+                f"{path}: written with a pickle protocol other than torch's default 2 "
+                "(torch.save(..., pickle_protocol=N)), which torch's safe loader cannot read. "
+                "If you trust the file, re-save it with the default protocol: "
+                "torch.save(torch.load(f, weights_only=False), f2)") from None
         try:
             found = torch.serialization.get_unsafe_globals_in_checkpoint(str(path))
         except Exception:  # noqa: BLE001 - only used to improve the message
