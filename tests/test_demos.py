@@ -420,7 +420,8 @@ def test_robot_units_are_converted_or_questioned_like_the_humans(tmp_path):
               robot_kind="cartesian")
     with pytest.raises(DataError, match=r"a robot point is .* m from the origin .*robot_units='mm'"):
         save_demos(tmp_path / "c.npz", "hh", [(h, r + 20000, a) for h, r, a in mm], mm[:1], **kw)
-    path = save_demos(tmp_path / "c.npz", "hh", mm, mm[:1], robot_units="mm", **kw)
+    path = save_demos(tmp_path / "c.npz", "hh", mm, mm[:1], robot_units="millimetres",
+                      human_units="Metres", **kw)  # spelled out: the same units
     ds = load(str(path), "train")
     np.testing.assert_allclose(ds[0].robot, with_velocity(demos[0][1]), rtol=1e-12, atol=1e-15)
     assert ds.info.robot_units == "m" and ds.info.error_unit == "x100 (m)^2"

@@ -125,5 +125,5 @@ def test_unit_names_the_measure_not_the_papers_label() -> None:
     from moveint.datasets import registry
 
     # the "(paper's 'cm')" gloss belongs to nuisi-hhi, whose Table II column the paper labels cm
-    assert registry.info("synthetic").error_unit == "x100 (m^2)"
+    assert registry.info("synthetic").error_unit == "x100 (m)^2"
     assert registry.info("nuisi-hhi").error_unit == "x100 (paper's 'cm')"

@@ -349,7 +349,7 @@ def test_report_unit_is_not_nested_in_parentheses(syn_run, tmp_path_factory, tmp
     other = _run(tmp_path_factory, "synthetic", seed=1, refit=True)
     text = html.unescape(viz.write_report([syn_run, other], tmp_path / "r.html", dpi=DPI,
                                           figures=False).read_text())
-    assert "unit x100 (m^2)" in text
+    assert "unit x100 (m)^2" in text
     assert "(x100 (" not in text
 
 

@@ -125,6 +125,14 @@ def _check_meta(meta: dict, where: str) -> None:
 # position units save_demos converts to metres (human joints; a cartesian robot's points)
 HUMAN_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 ANGLE_SCALE = {"rad": 1.0, "deg": math.pi / 180}  # a joint robot's angles -> radians
+_UNIT_NAMES = {"meter": "m", "metre": "m", "centimeter": "cm", "centimetre": "cm",
+               "millimeter": "mm", "millimetre": "mm", "degree": "deg", "radian": "rad"}
+
+
+def _unit(name: str) -> str:
+    """"metres", "Degrees", ... as the short names the tables above use (others unchanged)."""
+    key = str(name).strip().lower()
+    return _UNIT_NAMES.get(key.removesuffix("s"), key if key in {*HUMAN_SCALE, *ANGLE_SCALE} else name)
 MAX_ANGLE = 2 * math.pi  # rad: beyond a full turn a demonstration is likely in degrees
 
 
@@ -154,6 +162,7 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
         raise DataError(f"{path}: is a directory; give a file name ending in .npz")
     if robot_units is None:
         robot_units = "m" if robot_kind == "cartesian" else "rad"
+    human_units, robot_units = _unit(human_units), _unit(robot_units)
     # a cartesian robot's points are positions like the human's (the measure is x100 m^2); a
     # joint robot's angles in degrees are converted to radians; other units are kept as given
     r_scales = HUMAN_SCALE if robot_kind == "cartesian" else ANGLE_SCALE

@@ -133,7 +133,7 @@ def _synthetic_info() -> DatasetInfo:
                        sample_rate=synthetic.SAMPLE_RATE, source_rate=synthetic.SAMPLE_RATE,
                        human_layout=HUMAN, robot_layout=PARTNER, source="moveint.datasets."
                        "synthetic.generate(seed=0)", **_COMMON,
-                       **{**_cartesian(), "error_unit": "x100 (m^2)"})  # the paper has no 'cm' here
+                       **{**_cartesian(), "error_unit": "x100 (m)^2"})  # the paper has no 'cm' here
 
 
 REGISTRY: dict[str, DatasetSpec] = {s.info.name: s for s in _SPECS}

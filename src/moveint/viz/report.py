@@ -26,7 +26,7 @@ from moveint.evaluation.evaluate import EvalResult, score
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, summarise
 from moveint.training import checkpoint as ck
-from moveint.training.methods import load_predictor
+from moveint.training.methods import get_method, load_predictor
 from moveint.viz.data import from_prediction, load_split
 from moveint.viz.figures import figure_for, plot_training_curves
 
@@ -218,7 +218,9 @@ def _not_poolable(rep: RunReport, ref: RunReport) -> str:
     model = _differing(a.get("model") or {}, b.get("model") or {})
     if model:
         return f"other model settings (this run's vs that one's): {model}"
-    train = _differing(a.get("train") or {}, b.get("train") or {}, ck.EXECUTION_ONLY | {"seed"})
+    ignored = set(get_method(rep.result.method).ignores)  # e.g. HMM-GMR: epochs do not apply
+    train = _differing(a.get("train") or {}, b.get("train") or {},
+                       ck.EXECUTION_ONLY | {"seed"} | ignored)
     if train:
         return f"other training settings (this run's vs that one's): {train}"
     if _seed(rep) is None or _seed(ref) is None:
