@@ -454,3 +454,24 @@ def test_an_action_without_training_demonstrations_is_noted_in_the_scores(tmp_pa
     assert result.unseen == ["push"] and result.to_dict()["unseen_actions"] == ["push"]
     assert "no training trajectory of ['push']" in format_table(result)
     assert evaluate(run, "train", save=False).unseen == []
+
+
+def test_cartesian_command_units_and_a_workspace_box(tmp_path):
+    """A cartesian robot's command is [points, velocities]: a scalar (lo, hi) box bounds the
+    points only, and the export names the velocities' unit (per frame, not per second)."""
+    from moveint.runtime.conventions import parse_limits
+    from moveint.runtime.export import command_units
+
+    rng = np.random.default_rng(1)
+    demos = [(h, h[:, :3].copy(), "wave") for h, _, _ in (_demo(0, rng) for _ in range(2))]
+    path = save_demos(tmp_path / "c.npz", "hh", demos, demos[:1], action_names=["wave"],
+                      human_joints=JOINTS, robot_joints=["ee"], sample_rate=20,
+                      robot_kind="cartesian")
+    info = load(str(path), "train").info
+    lo, hi = parse_limits((0.0, 0.9), info)
+    assert info.robot_layout[3:] == ("robot.ee.vx", "robot.ee.vy", "robot.ee.vz")
+    assert (lo[:3] == 0.0).all() and (hi[:3] == 0.9).all()
+    assert np.isneginf(lo[3:]).all() and np.isposinf(hi[3:]).all()
+    lo, hi = parse_limits(([0, 0, 0, -1, -1, -1], [1, 1, 1, 1, 1, 1]), info)  # per entry: as given
+    assert (lo[3:] == -1).all()
+    assert command_units(info) == "m (pos), m per frame at 20 Hz (vel)"

@@ -849,6 +849,8 @@ def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
 
 def test_bad_limits_and_rates_raise_config_errors(tmp_path):
     run = random_run(tmp_path)
+    with pytest.warns(MoveintWarning, match=r"bounds up to 166 .* radians .*degrees\?"):
+        ReactivePolicy.from_run(run, FAST[0], limits={"RElbowRoll": (-166, 166)})
     for limits, match in [({"RElbowRoll": (0.1,)}, "must be a pair"),
                           (([0, 0, 0], [1, 1, 1]), "a number or 4 numbers"),
                           ({"Foo": (0, 1)}, "unknown joint"), ("pepper", "give 'default'"),
@@ -916,3 +918,22 @@ def test_a_glitched_first_skeleton_does_not_fix_the_body_frame(tmp_path):
     got, ref = stream(bad), stream(clean)
     assert got[1].reason == "jump"
     np.testing.assert_array_equal(got[-1].window, ref[-1].window)
+
+
+def test_from_run_compiles_the_numba_helpers_so_step_compiles_nothing(tmp_path):
+    """With a cold numba cache the helpers compiled on the first frames (300 ms stalls)."""
+    from moveint.runtime import fastops
+
+    helpers = [fastops.all_finite, fastops.shift_in, fastops.post_command, fastops.max_joint_step]
+    if not all(hasattr(f, "signatures") for f in helpers):
+        pytest.skip("numba is not installed")
+    run = random_run(tmp_path)
+    for opts in ({}, {"smoothing": 0.3, "max_delta": 0.05, "initial_command": [1, -0.2, 1, 0.3]},
+                 {"limits": None}):
+        pol = ReactivePolicy.from_run(run, "numba", **opts)
+        before = [len(f.signatures) for f in helpers]
+        frames = [None if t == 7 else f for t, f in enumerate(arm_motion(20))]
+        pol.run(frames)
+        pol.reset(command=[1.0, -0.2, 1.0, 0.3])
+        pol.run(arm_motion(10))
+        assert [len(f.signatures) for f in helpers] == before, opts

@@ -21,6 +21,7 @@ synthetic          30 Hz       30 Hz           as NuiSI
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -29,7 +30,7 @@ import numpy as np
 
 from moveint.datasets.base import DatasetInfo
 from moveint.datasets.retarget import PEPPER_JOINTS
-from moveint.errors import ConfigError, DataError
+from moveint.errors import ConfigError, DataError, MoveintWarning
 
 # Pepper's right-arm joint limits (rad), in the order of PEPPER_JOINTS (Aldebaran/SoftBank
 # Pepper joint table): RShoulderPitch, RShoulderRoll, RElbowYaw, RElbowRoll.
@@ -195,15 +196,24 @@ def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndar
     else:
         try:
             lo_, hi_ = limits  # type: ignore[misc]
+            scalar = np.ndim(lo_) == 0 and np.ndim(hi_) == 0
             lo = np.broadcast_to(np.asarray(lo_, np.float64), (len(names),)).copy()
             hi = np.broadcast_to(np.asarray(hi_, np.float64), (len(names),)).copy()
         except (TypeError, ValueError) as exc:
             raise ConfigError(f"limits={limits!r}: {form}") from exc
+        if scalar and info.robot_is_cartesian:  # a workspace box bounds the points, not the
+            vel = np.array([n.rsplit(".", 1)[-1] in ("vx", "vy", "vz") for n in names])
+            lo[vel], hi[vel] = -np.inf, np.inf  # velocities that are part of the command
     if np.isnan(lo).any() or np.isnan(hi).any():
         raise ConfigError(f"limits={limits!r} contain NaN; {form}")
     if np.any(lo > hi):
         bad = [n for n, a, b in zip(names, lo, hi, strict=True) if a > b]
         raise ConfigError(f"limits={limits!r}: lower > upper for {bad}")
+    bounds = np.abs(np.concatenate([lo, hi]))
+    if info.robot_units == "rad" and (far := bounds[np.isfinite(bounds)]).size and far.max() > 2 * np.pi:
+        warnings.warn(f"limits={limits!r}: bounds up to {far.max():g} for {info.name}, whose "
+                      "commands are radians (more than a full turn): degrees? Convert them "
+                      "with np.radians", MoveintWarning, stacklevel=3)
     return lo, hi
 
 

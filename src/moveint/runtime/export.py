@@ -128,6 +128,15 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     return dest
 
 
+def command_units(info: Any) -> str:
+    """The command's units as an integrator must read them: a cartesian robot's command holds
+    its points' velocities too, per model frame (not per second)."""
+    u = info.robot_units
+    if not info.robot_is_cartesian or "vel" in u:
+        return u
+    return f"{u} (pos), {u} per frame at {info.sample_rate:g} Hz (vel)"
+
+
 def _limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | None) -> str:
     """{joint: [lo, hi]} with null for an unbounded side (JSON has no infinity); "null" without
     limits, so the entry is always valid JSON."""
@@ -169,7 +178,7 @@ def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
                              f"{velocity_rate(info):g} Hz frames; 0 on the first frame"),
         "moveint.human_units": info.human_units,
         "moveint.robot_layout": json.dumps(list(info.robot_layout)),
-        "moveint.robot_units": info.robot_units,
+        "moveint.robot_units": command_units(info),
         "moveint.limits": _limits_json(tuple(info.robot_layout), lims),
         "moveint.command": _command_doc(info, lims),
         "moveint.h_init": "zeros at the start of every interaction",
@@ -185,7 +194,7 @@ def _io_docs(info: Any, mc: Any, H: int, lims: tuple[np.ndarray, np.ndarray] | N
 
     F, w, n = len(info.human_layout), mc.window, mc.num_components
     r = len(info.robot_layout)
-    robot = f"{list(info.robot_layout)} in {info.robot_units}"
+    robot = f"{list(info.robot_layout)} in {command_units(info)}"
     return {
         "window": (f"({w * F},) float32: the last {w} human frames, oldest first, concatenated; "
                    f"each frame {F} values [pos, vel] = {list(info.human_layout)}, units "

@@ -314,6 +314,7 @@ class ReactivePolicy:
         self._warned_first = False  # the unlimited-first-command warning (once)
         self._lo, self._hi = (empty, empty) if self.limits is None else self.limits
         self._post = bool(opts.smoothing or self.max_delta is not None or self.limits is not None)
+        self._warm_helpers(out)
         self._split = (d, d + n * d, d + n * d + n)
         self._dims = (self.window, self.frame_dim, n, *self._split)
         self._shape = (self.n_pos,)
@@ -672,6 +673,25 @@ class ReactivePolicy:
         return self._result(status, updated=updated, clamped=clamped, rate_limited=limited,
                             filled=self._stream.last_filled,
                             restarted=self._stream.last_restarted)
+
+    def _warm_helpers(self, out: np.ndarray) -> None:
+        """Compile the small numba helpers now, on the array types step() passes them (read-only
+        model output and commands): with a cold numba cache they cost ~1 s of stalls on an
+        interaction's first frames otherwise. Cheap when the cache is warm."""
+        d = self.frame_dim
+        ro = np.zeros(d)
+        ro.flags.writeable = False
+        for has_prev in (False, True):
+            post_command(ro, ro, has_prev, self.options.smoothing, self._max_delta, self._lo,
+                         self._hi, np.empty(d))
+        all_finite(out)
+        all_finite(np.zeros(self.n_pos))
+        max_joint_step(np.zeros(self.n_pos), np.zeros(self.n_pos))
+        stream = FeatureStream(self.convention, self.n_pos, self.window, self.options.max_gap)
+        for k in range(self.window + 2):  # the direct path, the first frame and a filled gap
+            if k == self.window:
+                stream.miss()
+            stream.push(np.zeros(self.n_pos), lambda _w: None)
 
     def _outvoted(self, motion: np.ndarray, raw: np.ndarray) -> bool:
         """This frame agrees with the frame held as a jump just before it: two frames against
