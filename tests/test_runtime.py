@@ -663,6 +663,10 @@ def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
     assert pol.step(frames[0], stamp=stamps[-1] + 1 / rate).frame == 60
     with pytest.raises(ObservationError, match="stamp=None after stamped frames"):
         pol.step(frames[0])
+    other = ReactivePolicy.from_run(run, FAST[0])
+    other.step(frames[0])
+    with pytest.raises(ObservationError, match="a stamp after unstamped frames"):
+        other.step(frames[1], stamp=1.0)  # it was taken silently
     # one stale frame (seconds old) is dropped; the stream goes on in step, not restarted
     with pytest.raises(ObservationError, match="a stale frame, dropped"):
         pol.step(frames[1], stamp=1.0)

@@ -76,8 +76,11 @@ def test_onnx_backend_runs_without_torch(exported):
 
 def test_stale_or_missing_export_is_refused(exported, tmp_path):
     other = random_run(tmp_path, seed=5)
-    with pytest.raises(CheckpointError, match="moveint export"):
+    with pytest.raises(CheckpointError, match=rf"run `moveint export {other} --format onnx` first"):
         ReactivePolicy.from_run(other, "onnx")  # no model.onnx yet
+    elsewhere = tmp_path / "elsewhere" / "p.onnx"  # the run is named, not the file's folder
+    with pytest.raises(CheckpointError, match=rf"moveint export {other} --format onnx --out {elsewhere}"):
+        ReactivePolicy.from_run(other, "onnx", onnx_path=elsewhere)
     shutil.copy(exported / ONNX_FILE, other / ONNX_FILE)  # exported from other weights
     with pytest.raises(CheckpointError, match="stale export"):
         ReactivePolicy.from_run(other, "onnx")

@@ -71,7 +71,8 @@ def _limits_arg(text: str) -> object:
         value = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"--limits {text!r}: not JSON ({exc}); give 'default', 'none' or e.g. "
-                          "'{\"joint_1\": [-2.94, 2.94]}' (radians, the run's joint names)") from exc
+                          "'{\"robot.joint_1\": [-2.94, 2.94]}' (radians; names from the run's robot "
+                          "layout, which `moveint data info DATASET` lists)") from exc
     if not isinstance(value, dict) or not all(
             isinstance(v, list) and len(v) == 2 for v in value.values()):
         raise ConfigError(f"--limits {text!r}: expected an object {{joint: [lo, hi]}}")
@@ -114,5 +115,7 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
     ex.add_argument("--limits", default="default",
                     help="joint limits the graph clamps `command` to: 'default' (Pepper's table "
                          "for Pepper datasets, none otherwise), 'none', or JSON "
-                         "'{\"joint\": [lo, hi], ...}' with the run's joint names")
+                         "'{\"NAME\": [lo, hi], ...}' with NAME from the run's robot layout "
+                         "(e.g. RElbowRoll for Pepper, robot.joint_1 for own demonstrations; "
+                         "`moveint data info DATASET` lists them)")
     ex.set_defaults(func=_export)

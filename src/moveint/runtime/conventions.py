@@ -134,7 +134,8 @@ def rate_convention(info: DatasetInfo, input_rate: float | None = None,
         raise ConfigError(
             f"{info.name}: input at {rate:g} Hz is slower than the model's {model_rate:g} Hz "
             f"(step {num}/{den} < 1); feed frames at {model_rate:g} Hz or faster (e.g. "
-            f"{info.source_rate:g} Hz, the recording rate)")
+            f"{info.source_rate:g} Hz, the recording rate), or, if the tracker cannot, train on "
+            f"demonstrations recorded (or resampled) at {rate:g} Hz")
     stage = "input" if info.velocity_before_resampling else "model"
     return RateConvention(model_rate, velocity_rate(info), stage, rate, num, den)
 

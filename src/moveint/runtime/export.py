@@ -148,11 +148,12 @@ def _limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | N
 
 def _command_doc(info: Any, lims: tuple[np.ndarray, np.ndarray] | None) -> str:
     clamp = ("clamped to the joint limits in metadata moveint.limits" if lims is not None else
-             "not clamped (the run has no joint limits)")
+             "not clamped (no joint limits were given to the export)")
     return (f"command = robot[0], the first predicted robot frame, {clamp}. NOT applied in the "
             "graph (stateful: the caller must apply them, as ReactivePolicy does): command "
             "smoothing, the max_delta rate limit, start detection, missing-frame filling, and "
-            "building the window (velocity, resampling).")
+            "building the window (velocity, resampling). To match ReactivePolicy, smooth and "
+            "rate-limit robot[0] (not command) and clamp last.")
 
 
 def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
@@ -182,6 +183,12 @@ def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
         "moveint.limits": _limits_json(tuple(info.robot_layout), lims),
         "moveint.command": _command_doc(info, lims),
         "moveint.h_init": "zeros at the start of every interaction",
+        "moveint.stream": (f"run the graph only once {mc.window} real frames have arrived (no "
+                           "padding); feed h_new back as h; a missing frame is filled linearly "
+                           "from its neighbours when the next one arrives, up to max_gap (5) in "
+                           "a row; after a longer gap the window refills from scratch while h "
+                           "is kept; reset h to zeros only at a new interaction. docs/runtime.md "
+                           "of moveint describes each rule"),
         "moveint.weights_sha256": sha,
         "moveint.config": json.dumps(cfg["model"]),
     }

@@ -253,6 +253,10 @@ def _make_backend(name: str, run: Path, weights: str, onnx_path: str | os.PathLi
         from moveint.runtime.export import ONNX_FILE, OnnxStep, check_onnx_for_run
 
         path = Path(onnx_path) if onnx_path is not None else run / ONNX_FILE
+        if not path.is_file():  # named here, where the run is known
+            out = "" if onnx_path is None else f" --out {path}"
+            raise CheckpointError(f"{path}: no exported model; run `moveint export {run} "
+                                  f"--format onnx{out}` first")
         step = OnnxStep(path)
         check_onnx_for_run(step, run, path)
         return step, read_config(run)
@@ -483,6 +487,9 @@ class ReactivePolicy:
             raise ObservationError(f"stamp={stamp!r}: must be a finite time in seconds")
         rate, gap = self.convention.input_rate, self.options.max_gap
         if self._stamp is None:
+            if self._frame >= 0:  # frames of this interaction came without stamps
+                raise ObservationError("a stamp after unstamped frames; give every frame its "
+                                       "capture time, or none (reset() starts over)")
             self._stamp = self._received = t
             self._clock = t
             return
