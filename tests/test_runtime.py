@@ -875,55 +875,6 @@ def test_bad_limits_and_rates_raise_config_errors(tmp_path):
     ref = ReactivePolicy.from_run(run, FAST[0]).run(frames)
     got = [ntsc.step(f, stamp=t / 29.97) for t, f in enumerate(frames)]
     np.testing.assert_array_equal(got[-1].window, ref[-1].window)
-
-
-def test_a_glitch_on_the_first_frame_is_outvoted_not_interpolated_from(tmp_path):
-    """The window's first frame is the jump reference: a glitch there used to hold the good
-    frames after it and then fill the gap from the glitch (1.6 rad off on a Panda joint)."""
-    run = random_run(tmp_path)
-    frames = arm_motion(40)
-    clean = ReactivePolicy.from_run(run, FAST[0]).run(frames[1:])
-    pol = ReactivePolicy.from_run(run, FAST[0])
-    bad = frames.copy()
-    bad[0, 6:9] += 3.0  # the wrist 3 m off on frame 0 only (within the 10 m units check)
-    res = pol.run(bad)
-    assert res[1].reason == "jump" and not res[2].held and res[2].filled == 0
-    for t in range(5, 40):  # from frame 2 on, exactly the stream that starts at frame 1
-        np.testing.assert_array_equal(res[t].window, clean[t - 1].window)
-    # a sentinel stuck at one value is not a partner: held, the window is not restarted there
-    pol.reset()
-    stuck = frames.copy()
-    stuck[1:4, 6:9] = 5.0
-    res = pol.run(stuck)
-    assert [r.reason for r in res[1:4]] == ["jump"] * 3 and res[4].filled == 3
-    # while waiting for the start, a glitched reference frame is replaced the same way
-    still = np.repeat(frames[:1], 20, axis=0) + 1e-4 * np.arange(20)[:, None]
-    still[0, 6:9] += 3.0
-    waiting = ReactivePolicy.from_run(run, FAST[0], start_threshold=0.05).run(still)
-    assert waiting[1].reason == "jump" and not any(r.started for r in waiting)
-
-
-def test_a_glitched_first_skeleton_does_not_fix_the_body_frame(tmp_path):
-    run = random_run(tmp_path)
-    body = arm_motion(30)
-
-    def skeletons(b: np.ndarray) -> list[dict]:
-        return [{"right_shoulder": f[0:3], "right_elbow": f[3:6], "right_wrist": f[6:9],
-                 "left_shoulder": f[0:3] + np.array([0.0, 0.34, 0.0])} for f in b]
-
-    clean = skeletons(body[1:])
-    bad = skeletons(body)
-    bad[0] = {**bad[0], "right_shoulder": bad[0]["right_shoulder"] + 3.0}  # the origin joint
-
-    def stream(skel: list[dict]) -> list:
-        pol = ReactivePolicy.from_run(run, FAST[0], body_frame=BodyFrame("right_shoulder"))
-        return [pol.step_skeleton(k) for k in skel]
-
-    got, ref = stream(bad), stream(clean)
-    assert got[1].reason == "jump"
-    np.testing.assert_array_equal(got[-1].window, ref[-1].window)
-
-
 def test_from_run_compiles_the_numba_helpers_so_step_compiles_nothing(tmp_path):
     """With a cold numba cache the helpers compiled on the first frames (300 ms stalls)."""
     from moveint.runtime import fastops

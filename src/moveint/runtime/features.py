@@ -62,11 +62,6 @@ class FeatureStream:
         return self._win
 
     @property
-    def frames_seen(self) -> int:
-        """Input slots processed since the stream (re)started (filled ones included)."""
-        return self._j + 1
-
-    @property
     def last_position(self) -> np.ndarray | None:
         """The last processed input frame's positions (n_pos,), None after a (re)start."""
         return self._prev_pos

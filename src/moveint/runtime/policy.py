@@ -384,7 +384,6 @@ class ReactivePolicy:
         self._steps = 0
         self._started = self.options.start_threshold is None
         self._ref: np.ndarray | None = None  # start detection: first frame's joint positions
-        self._jumped: tuple[int, np.ndarray, np.ndarray] | None = None  # last "jump": frame, pos, raw
         self._pre: np.ndarray | None = None  # the last frame before the start
         self._fresh = True  # the next frame is the stream's first (units check, body frame)
         self._last: np.ndarray | None = None  # the latest model output (read-only)
@@ -600,19 +599,10 @@ class ReactivePolicy:
             if self._ref is None:
                 self._ref, self._pre = motion.copy(), raw.copy()
                 self._pre_motion, self._pre_frame = self._ref, self._frame
-                self._ref_frame = self._frame
                 return self._result("waiting")
             # a glitch must not start the interaction: held like a missing frame
             if max_joint_step(motion, self._pre_motion) > \
                     self._max_jump * (self._frame - self._pre_frame):
-                if self._outvoted(motion, raw) and self._pre_frame == self._ref_frame:
-                    # the reference was the glitch (two frames since agree): start over from them
-                    self._ref = self._pre_motion = self._jumped[1]  # type: ignore[index]
-                    self._pre, self._pre_frame = self._jumped[2], self._frame - 1  # type: ignore[index]
-                    self._ref_frame = self._pre_frame
-                    self._jumped = None
-                    return self._ingest(motion, raw, frame)
-                self._jumped = (self._frame, motion.copy(), raw.copy())
                 return self._missing("jump")
             self._pre_motion, self._pre_frame = motion.copy(), self._frame
             moved = max_joint_step(motion, self._ref)
@@ -620,7 +610,6 @@ class ReactivePolicy:
                 self._pre = raw.copy()
                 return self._result("waiting")
             self._started = True
-            self._jumped = None  # held in start detection's coordinates
             self._push(self._pre, frame)  # type: ignore[arg-type]  # stream starts still
         return self._push(raw, frame)
 
@@ -649,22 +638,7 @@ class ReactivePolicy:
         # a tracker glitch (sentinel value, unit slip) is held like a missing frame
         if (last is not None and slots <= self.options.max_gap + 1
                 and max_joint_step(pos, last) > self._max_jump * slots):
-            if self._stream.frames_seen == 1 and self._outvoted(pos, raw):
-                # the window's only frame was the glitch (this frame and the one held before
-                # agree, both far from it): restart the window from those two
-                _, first, first_raw = self._jumped  # type: ignore[misc]
-                if frame is not None:  # the body frame was fixed on the glitch: fix it again
-                    frame.reset()
-                    frame.fix(first_raw)
-                    first, pos = frame.apply(first_raw), frame.apply(raw)
-                if self._seen:
-                    self._seen.pop()  # the glitch is not an observation of the partner
-                self._stream.reset()
-                self._stream.push(first, self._consume)
-                self._jumped = None
-            else:
-                self._jumped = (self._frame, pos.copy(), raw.copy())
-                return self._missing("jump")
+            return self._missing("jump")
         if self._seen is not None:
             self._check_convention(pos)
         self._held_reason = ""
@@ -699,18 +673,6 @@ class ReactivePolicy:
             if k == self.window:
                 stream.miss()
             stream.push(np.zeros(self.n_pos), lambda _w: None)
-
-    def _outvoted(self, motion: np.ndarray, raw: np.ndarray) -> bool:
-        """This frame agrees with the frame held as a jump just before it: two frames against
-        one, so the one they jumped from is the glitch (a tracker's bad first frame). Not for
-        positions beyond 10 m or a joint repeated exactly: those are a stuck sentinel."""
-        j = self._jumped
-        if j is None or j[0] != self._frame - 1:
-            return False
-        if max_joint_step(motion, j[1]) > self._max_jump or float(np.abs(motion).max()) > 10.0:
-            return False
-        # a stuck sentinel repeats a joint exactly (tracking noise never does)
-        return not bool(np.all(motion.reshape(-1, 3) == j[1].reshape(-1, 3), axis=1).any())
 
     def _check_convention(self, pos: np.ndarray) -> None:
         """Collect an interaction's first frames; then compare them once with the training."""
