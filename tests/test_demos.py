@@ -472,6 +472,8 @@ def test_cartesian_command_units_and_a_workspace_box(tmp_path):
     assert info.robot_layout[3:] == ("robot.ee.vx", "robot.ee.vy", "robot.ee.vz")
     assert (lo[:3] == 0.0).all() and (hi[:3] == 0.9).all()
     assert np.isneginf(lo[3:]).all() and np.isposinf(hi[3:]).all()
+    lo, hi = parse_limits(([0.0], [0.9]), info)  # one value in a list: still one box
+    assert np.isposinf(hi[3:]).all() and (hi[:3] == 0.9).all()
     lo, hi = parse_limits(([0, 0, 0, -1, -1, -1], [1, 1, 1, 1, 1, 1]), info)  # per entry: as given
     assert (lo[3:] == -1).all()
     assert command_units(info) == "m (pos), m per frame at 20 Hz (vel)"

@@ -369,6 +369,10 @@ def test_wrong_length_observation_names_the_layout(tmp_path):
                 [True] + [0.1] * 8, [[0.1, 0.2, np.True_]] * 3):
         with pytest.raises(ObservationError, match="not numeric"):
             policy.step(bad)
+    masked = np.ma.masked_array(np.full(9, 0.2), mask=[True] + [False] * 8)  # untracked joint
+    assert policy.step(masked).reason == "non-finite"  # not its hidden value
+    quiet = ReactivePolicy.from_run(random_run(tmp_path / "q"), FAST[0], max_delta=np.inf)
+    quiet.run(arm_motion(8))  # max_delta = inf limits nothing: no first-command warning
     with pytest.raises(ObservationError, match="numbers"):
         policy.step_skeleton({"right_shoulder": ["0.1", "0", "0"], "right_elbow": [0, 0, 0.2],
                               "right_wrist": [0, 0, 0.4], "left_shoulder": [0.3, 0, 0]})

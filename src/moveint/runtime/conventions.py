@@ -197,7 +197,7 @@ def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndar
     else:
         try:
             lo_, hi_ = limits  # type: ignore[misc]
-            scalar = np.ndim(lo_) == 0 and np.ndim(hi_) == 0
+            scalar = np.size(lo_) == 1 and np.size(hi_) == 1  # one box for every entry
             lo = np.broadcast_to(np.asarray(lo_, np.float64), (len(names),)).copy()
             hi = np.broadcast_to(np.asarray(hi_, np.float64), (len(names),)).copy()
         except (TypeError, ValueError) as exc:
@@ -211,9 +211,10 @@ def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndar
         bad = [n for n, a, b in zip(names, lo, hi, strict=True) if a > b]
         raise ConfigError(f"limits={limits!r}: lower > upper for {bad}")
     bounds = np.abs(np.concatenate([lo, hi]))
-    if info.robot_units == "rad" and (far := bounds[np.isfinite(bounds)]).size and far.max() > 2 * np.pi:
+    # 10 rad: more than a turn and a half (a UR arm's +-2 pi is real; degrees are >= 90 or so)
+    if info.robot_units == "rad" and (far := bounds[np.isfinite(bounds)]).size and far.max() > 10:
         warnings.warn(f"limits={limits!r}: bounds up to {far.max():g} for {info.name}, whose "
-                      "commands are radians (more than a full turn): degrees? Convert them "
+                      "commands are radians (more than a turn and a half): degrees? Convert them "
                       "with np.radians", MoveintWarning, stacklevel=3)
     return lo, hi
 

@@ -183,12 +183,14 @@ def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
         "moveint.limits": _limits_json(tuple(info.robot_layout), lims),
         "moveint.command": _command_doc(info, lims),
         "moveint.h_init": "zeros at the start of every interaction",
-        "moveint.stream": (f"run the graph only once {mc.window} real frames have arrived (no "
-                           "padding); feed h_new back as h; a missing frame is filled linearly "
-                           "from its neighbours when the next one arrives, up to max_gap (5) in "
-                           "a row; after a longer gap the window refills from scratch while h "
-                           "is kept; reset h to zeros only at a new interaction. docs/runtime.md "
-                           "of moveint describes each rule"),
+        "moveint.stream": (f"run the graph only once the window holds {mc.window} model frames "
+                           "built from tracked frames (no padding); feed h_new back as h; a "
+                           "missing frame (or one whose joint moved faster than max_speed, a "
+                           "glitch) is filled linearly from its neighbours when the next good "
+                           "one arrives, up to max_gap (default 5) in a row; after a longer gap "
+                           "the window refills from scratch while h is kept; reset h to zeros "
+                           "only at a new interaction. docs/runtime.md of moveint describes "
+                           "each rule"),
         "moveint.weights_sha256": sha,
         "moveint.config": json.dumps(cfg["model"]),
     }

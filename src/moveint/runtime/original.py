@@ -73,7 +73,7 @@ def _not_a_checkpoint(path: Path) -> str | None:
         return (f"damaged: member {bad!r} fails its CRC check (a broken download or copy); "
                 "download or copy it again") if bad else None
     if head.startswith(_LEGACY_MAGIC_P0):
-        return ("written with pickle protocol 0 (torch.save(..., pickle_protocol=0)), which "
+        return ("written with pickle protocol 0 or 1 (torch.save(..., pickle_protocol=0)), which "
                 "torch's safe loader cannot read. If you trust the file, re-save it with the "
                 "default protocol: torch.save(torch.load(f, weights_only=False), f2)")
     if head and all(32 <= b < 127 or b in b"\t\r\n" for b in head[:16]):  # text, JSON, ...

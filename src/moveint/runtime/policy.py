@@ -316,6 +316,7 @@ class ReactivePolicy:
         empty = np.zeros(0)
         self._max_delta = empty if self.max_delta is None else self.max_delta
         self._warned_first = False  # the unlimited-first-command warning (once)
+        self._limits_rate = self.max_delta is not None and bool(np.isfinite(self.max_delta).any())
         self._lo, self._hi = (empty, empty) if self.limits is None else self.limits
         self._post = bool(opts.smoothing or self.max_delta is not None or self.limits is not None)
         self._warm_helpers(out)
@@ -351,10 +352,13 @@ class ReactivePolicy:
         info = registry.info_for_run(cfg)
         exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
         if exported is not None:
-            file_limits = parse_limits(json.loads(exported), info)
+            with warnings.catch_warnings():  # checked when exported, and in __init__ below
+                warnings.simplefilter("ignore", MoveintWarning)
+                file_limits = parse_limits(json.loads(exported), info)
+                given = parse_limits(opts.limits, info)
             if "limits" not in options:  # the limits chosen at export, not the dataset default
                 opts = dataclasses.replace(opts, limits=json.loads(exported))
-            elif not _same_limits(parse_limits(opts.limits, info), file_limits):
+            elif not _same_limits(given, file_limits):
                 warnings.warn(f"{onnx_path or run}: exported with limits {exported}, but "
                               f"limits={opts.limits!r} was given: the policy clamps to the "
                               "given ones (it post-processes robot[0], not the file's "
@@ -709,7 +713,7 @@ class ReactivePolicy:
         if not self._post:
             self._cmd = raw  # read-only view of the model output
             return False, False
-        if prev is None and self.max_delta is not None and not self._warned_first:
+        if prev is None and self._limits_rate and not self._warned_first:
             self._warned_first = True  # once per policy: the loop's first command
             warnings.warn(f"{self.info.name}: max_delta limits each command's change from the "
                           "previous one, but this first command has none: it is sent as "

@@ -87,6 +87,8 @@ def numbers(v: object) -> np.ndarray:
         return v.astype(np.float64)
     if isinstance(v, str | bytes):
         raise TypeError(f"{v!r:.40} is text")
+    if isinstance(v, np.ma.MaskedArray):  # masked (untracked) entries: NaN, a held frame
+        return np.ma.filled(v.astype(np.float64), np.nan)
     if isinstance(v, list | tuple):  # numpy turns [True, 0.1] into [1.0, 0.1]
         kinds = set(map(type, v))
         if kinds & _NESTED:  # (joints, 3) as lists: look at the elements
