@@ -52,6 +52,10 @@ ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
                               *(type(np.dtype(c)) for c in "?bhilqBHILQefdgUS")]
 
 
+# No unsafe load is suggested: loading such a file with weights_only=False would run any code it
+# holds, so only whoever wrote it (and can trust it) should re-save it.
+_RESAVE = ("which torch's safe loader cannot read. Re-save it with torch.save's default protocol "
+           "where it was written (from the training code's own objects), then import that file")
 # torch's legacy format begins with a pickled magic number; protocol 0 writes it as text
 _LEGACY_MAGIC_P0 = b"L119547037146038801333356"
 
@@ -73,9 +77,7 @@ def _not_a_checkpoint(path: Path) -> str | None:
         return (f"damaged: member {bad!r} fails its CRC check (a broken download or copy); "
                 "download or copy it again") if bad else None
     if head.startswith(_LEGACY_MAGIC_P0):
-        return ("written with pickle protocol 0 or 1 (torch.save(..., pickle_protocol=0)), which "
-                "torch's safe loader cannot read. If you trust the file, re-save it with the "
-                "default protocol: torch.save(torch.load(f, weights_only=False), f2)")
+        return f"written with pickle protocol 0 or 1 (torch.save(..., pickle_protocol=0)), {_RESAVE}"
     if head and all(32 <= b < 127 or b in b"\t\r\n" for b in head[:16]):  # text, JSON, ...
         return f"not a PyTorch checkpoint (it starts with {head[:12]!r}: text)"
     if len(head) >= 9 and head[8:9] == b"{" and struct.unpack("<Q", head[:8])[0] < 100_000_000:
@@ -119,9 +121,7 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
         if "Unsupported operand" in str(exc):  # torch's safe unpickler reads protocol 2 only
             raise CheckpointError(
                 f"{path}: written with a pickle protocol other than torch's default 2 "
-                "(torch.save(..., pickle_protocol=N)), which torch's safe loader cannot read. "
-                "If you trust the file, re-save it with the default protocol: "
-                "torch.save(torch.load(f, weights_only=False), f2)") from None
+                f"(torch.save(..., pickle_protocol=N)), {_RESAVE}") from None
         try:
             found = torch.serialization.get_unsafe_globals_in_checkpoint(str(path))
         except Exception:  # noqa: BLE001 - only used to improve the message
