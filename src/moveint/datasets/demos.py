@@ -211,11 +211,7 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
             human, robot, action = demo
             h, r = _check_pair(human, robot, n_h, n_r, window, where)
             h = h * scale if scale != 1.0 else h
-            if (far := float(np.abs(h).max())) > MAX_POSITION:
-                raise DataError(f"{where}: a human position is {far:.4g} m from the "
-                                f"origin (more than {MAX_POSITION:g} m), read as {given}: are the "
-                                "positions millimetres or centimetres? Pass human_units='mm' / "
-                                "'cm' (--human-units) to convert them to metres")
+            _check_positions(h, "a human position", "positions", "human_units", given, where)
             r = r * r_scale if r_scale != 1.0 else r
             _check_robot_range(r, robot_kind, robot_units, r_given, where)
             actions.append(_action_id(action, meta["action_names"], where))
@@ -231,14 +227,21 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
     return path
 
 
+def _check_positions(x: np.ndarray, what: str, plural: str, option: str, given: str,
+                     where: str) -> None:
+    """Refuse positions farther than MAX_POSITION from the origin: another unit than ``given``."""
+    if (far := float(np.abs(x).max())) > MAX_POSITION:
+        raise DataError(f"{where}: {what} is {far:.4g} m from the origin (more than "
+                        f"{MAX_POSITION:g} m), read as {given}: are the {plural} millimetres or "
+                        f"centimetres? Pass {option}='mm' / 'cm' (--{option.replace('_', '-')}) "
+                        f"to convert them{' to metres' if option == 'human_units' else ''}")
+
+
 def _check_robot_range(r: np.ndarray, kind: str, units: str, given: str, where: str) -> None:
     """Refuse a cartesian robot farther than MAX_POSITION; warn about angles beyond a turn."""
-    far = float(np.abs(r).max())
-    if kind == "cartesian" and far > MAX_POSITION:
-        raise DataError(f"{where}: a robot point is {far:.4g} m from the origin (more than "
-                        f"{MAX_POSITION:g} m), read as {given}: are the points millimetres or "
-                        "centimetres? Pass robot_units='mm' / 'cm' (--robot-units) to convert")
-    if kind == "joints" and units == "rad" and far > MAX_ANGLE:
+    if kind == "cartesian":
+        _check_positions(r, "a robot point", "points", "robot_units", given, where)
+    if kind == "joints" and units == "rad" and (far := float(np.abs(r).max())) > MAX_ANGLE:
         warnings.warn(f"{where}: a robot angle is {far:.4g} rad (more than a full turn), read as "
                       f"{given}: if the angles are degrees, pass robot_units='deg' "
                       "(--robot-units deg) to convert them", MoveintWarning, stacklevel=3)

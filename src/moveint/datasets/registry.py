@@ -239,7 +239,7 @@ def _check_same_data(config: dict, info_: DatasetInfo, run: str | os.PathLike) -
     bytes differ (e.g. trajectories added or re-recorded)."""
     data = config.get("data") or {}
     if data.get("info") is not None:
-        was = demos.info_from_dict(data["info"])
+        was = info_for_run(config)
         diff = [f"{f} {getattr(was, f)!r} (run) vs {getattr(info_, f)!r} (file)"
                 for f in _DATA_FIELDS if getattr(was, f) != getattr(info_, f)]
         if diff:

@@ -21,7 +21,7 @@ import numpy as np
 
 from moveint.datasets import InteractionDataset, hold_out_rule, load, split_validation, uncovered_actions
 from moveint.errors import ConfigError
-from moveint.evaluation.columns import cells, right
+from moveint.evaluation.columns import label_width, right
 from moveint.evaluation.evaluate import score
 from moveint.evaluation.measure import ActionScore
 from moveint.models.moveint import MoVEIntConfig
@@ -112,7 +112,7 @@ def format_results(dataset: str, unit: str, results: list[FoldResult],
     """Per-(fold, seed) held-out means per action; with ``ratios``, the paired ratio line.
     ``label`` names the setting in the first line (two tables are printed with --against)."""
     names = [s.action for s in results[0].scores] + ["mean"]
-    width = [max(10, cells(a) + 2) for a in names]
+    width = [label_width([a], 10) for a in names]
 
     def row(head: str, values: list[float], digits: int) -> str:
         return head + "".join(f"{v:>{n}.{digits}f}" for v, n in zip(values, width, strict=True))

@@ -89,8 +89,8 @@ def _unseen(cfg: dict, ds: InteractionDataset, scored: list[str], data_dir: str 
     with warnings.catch_warnings():  # the same file: its warnings were given for the split
         warnings.simplefilter("ignore", MoveintWarning)
         train = load_for_run(cfg, "train", data_dir, dataset, run)
-    seen = ({int(train.actions[i]) for i in range(len(train)) if train[i].index in set(fit)}
-            if fit is not None else set(int(a) for a in train.actions))
+    fitted = None if fit is None else set(fit)
+    seen = {t.action for t in train if fitted is None or t.index in fitted}
     return [a for a in scored if ds.info.action_names.index(a) not in seen]
 
 

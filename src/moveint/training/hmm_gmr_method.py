@@ -4,8 +4,8 @@ Model selection: the number of states K and the covariance shrinkage n0 are chos
 validation split (``split_validation`` of the train split, the same trajectories every method
 validates on; the test split is never loaded), by the unweighted mean over actions of the
 Table II measure. The chosen setting is then refitted on ALL training trajectories with the
-same seed. ``epochs`` is accepted for the common interface and recorded, but EM runs to
-convergence (``max_iter``).
+same seed. ``epochs`` is accepted for the common interface but neither used nor recorded: EM
+runs to convergence (``max_iter``).
 
 Run directory: config.json, hmm.npz (numeric arrays), selection.jsonl (one line per grid
 point, re-used on resume), state.pt ({"finished": True}).
@@ -77,11 +77,11 @@ def fit_hmm_gmr(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epoc
     ``states`` / ``shrinkage``: the grid; ``model_kw``: other ``HMMGMRConfig`` fields.
     """
     with _blas_threads(num_threads):
-        return _fit(dataset, Path(run_dir), seed, epochs, data_dir, resume, progress,
+        return _fit(dataset, Path(run_dir), seed, data_dir, resume, progress,
                     states, shrinkage, val_fraction, val_seed, model_kw)
 
 
-def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.PathLike | None,
+def _fit(dataset: str, run: Path, seed: int, data_dir: str | os.PathLike | None,
          resume: bool, progress: bool, states: tuple[int, ...] | list[int],
          shrinkage: tuple[float, ...] | list[float], val_fraction: float, val_seed: int,
          model_kw: dict[str, Any]) -> Path:
@@ -90,8 +90,8 @@ def _fit(dataset: str, run: Path, seed: int, epochs: int, data_dir: str | os.Pat
              "shrinkage": [float(s) for s in shrinkage], "val_fraction": val_fraction,
              "val_seed": val_seed}
     saved = ck.existing_run(run, "hmm-gmr", ds.info, resume)
-    if saved is not None:  # runs written before epochs was dropped from the record hold one
-        ck.check_settings(run, {k: v for k, v in saved["train"].items() if k != "epochs"}, train)
+    if saved is not None:  # check_settings compares the asked keys: an old record's epochs is not one
+        ck.check_settings(run, saved["train"], train)
         if (run / ck.STATE).exists() and ck.load_state(run / ck.STATE).get("finished"):
             return run
         train = saved["train"]

@@ -16,7 +16,7 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
@@ -115,12 +115,17 @@ def initialise_from(net: MoVEInt, source: Path) -> list[str]:
     return list(weights)
 
 
+def _source_config(source: Path) -> dict[str, Any]:
+    """The config.json of an --init-from source ({} when it has none)."""
+    return ck.load_json(source / ck.CONFIG) if (source / ck.CONFIG).is_file() else {}
+
+
 def matching_weights(net: MoVEInt, source: Path) -> dict[str, torch.Tensor]:
     """The tensors of run ``source`` that fit ``net`` by name and shape (checked, read once)."""
     if not (source / ck.BEST).is_file():
         raise CheckpointError(f"{source}: no {ck.BEST} to initialise from; --init-from takes a "
                               "run directory written by `moveint train`")
-    src_cfg = ck.load_json(source / ck.CONFIG) if (source / ck.CONFIG).is_file() else {}
+    src_cfg = _source_config(source)
     if src_cfg.get("method", "moveint") != "moveint":
         raise CheckpointError(f"{source}: a {src_cfg['method']} run; --init-from takes a MoVEInt "
                               "run (its tensor names are MoVEInt's)")
@@ -157,7 +162,7 @@ def inherited_architecture(source: Path, info: DatasetInfo) -> tuple[MoVEIntConf
     """The dataset's default model with ``source``'s architecture (``ARCHITECTURE``) and the
     fields that differ from the default. Without it an imported original checkpoint (head and
     decoder-output activations, maybe Tanh) would be copied into another network, silently."""
-    src = (ck.load_json(source / ck.CONFIG) if (source / ck.CONFIG).is_file() else {}).get("model", {})
+    src = _source_config(source).get("model", {})
     default = MoVEIntConfig.for_dataset(info)
     taken = {k: tuple(src[k]) if k == "hidden" else src[k] for k in ARCHITECTURE if k in src}
     changed = [k for k, v in taken.items() if v != getattr(default, k)]
@@ -224,6 +229,26 @@ class _Log:
             self._w.close()
 
 
+def _warn_about_data(ds: InteractionDataset, val: InteractionDataset, fraction: float) -> None:
+    """Say what the training data lacks: memory for a very long trajectory, actions without a
+    trajectory, validation trajectories for model selection."""
+    longest = max(ds, key=lambda t: t.length)
+    if longest.length > LONG_TRAJECTORY:  # one optimizer step holds every window of a trajectory
+        warnings.warn(f"'{ds.name}': training trajectory {longest.index} has {longest.length} "
+                      f"frames; a step keeps all its windows' activations (about 12 kB each: "
+                      f"~{longest.length * 12e-6:.1f} GB here). Cut long recordings into single "
+                      "interactions (as the published datasets are) if memory runs out",
+                      MoveintWarning, stacklevel=3)
+    counts = np.bincount(ds.actions, minlength=len(ds.info.action_names))
+    absent = [n for n, c in zip(ds.info.action_names, counts, strict=True) if c == 0]
+    if absent:
+        warnings.warn(f"'{ds.name}': no training trajectory of {absent}; the model never sees "
+                      "those actions, and their test scores say so (evaluate notes them)",
+                      MoveintWarning, stacklevel=3)
+    if fraction > 0:
+        _warn_thin_validation(ds, val, fraction)
+
+
 def _warn_thin_validation(ds: InteractionDataset, val: InteractionDataset, fraction: float) -> None:
     """Say when model selection has nothing (or not every action) to select on."""
     missing = uncovered_actions(ds, val)
@@ -233,7 +258,7 @@ def _warn_thin_validation(ds: InteractionDataset, val: InteractionDataset, fract
             else f"none of {missing}: the checkpoint is selected on the other actions only")
     warnings.warn(f"'{ds.name}': val_fraction {fraction} holds out {what} ({hold_out_rule(ds)}). "
                   "Record more demonstrations, or pass --val-fraction 0 to train on all of them "
-                  "knowingly.", MoveintWarning, stacklevel=3)
+                  "knowingly.", MoveintWarning, stacklevel=4)
 
 
 def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
@@ -284,20 +309,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             f"'{ds.name}': val_fraction {config.val_fraction} holds out no trajectory "
             f"({hold_out_rule(ds)}), so patience / refit have nothing to select on. "
             "Drop them, or record more demonstrations.")
-    longest = max(ds, key=lambda t: t.length)
-    if longest.length > LONG_TRAJECTORY:  # one optimizer step holds every window of a trajectory
-        warnings.warn(f"'{ds.name}': training trajectory {longest.index} has {longest.length} "
-                      f"frames; a step keeps all its windows' activations (about 12 kB each: "
-                      f"~{longest.length * 12e-6:.1f} GB here). Cut long recordings into single "
-                      "interactions (as the published datasets are) if memory runs out",
-                      MoveintWarning, stacklevel=2)
-    absent = [n for a, n in enumerate(ds.info.action_names) if not np.any(ds.actions == a)]
-    if absent:
-        warnings.warn(f"'{ds.name}': no training trajectory of {absent}; the model never sees "
-                      "those actions, and their test scores say so (evaluate notes them)",
-                      MoveintWarning, stacklevel=2)
-    if config.val_fraction > 0:
-        _warn_thin_validation(ds, val, config.val_fraction)
+    if not config.refit:  # with refit, the selection run (same data) says it, once
+        _warn_about_data(ds, val, config.val_fraction)
     init_record, init_weights = None, None
     if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
         with torch.random.fork_rng():  # check the source before a run directory is written
