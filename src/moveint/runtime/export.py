@@ -159,6 +159,7 @@ def _command_doc(info: Any, lims: tuple[np.ndarray, np.ndarray] | None) -> str:
 def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
               lims: tuple[np.ndarray, np.ndarray] | None, sha: str) -> dict[str, str]:
     from moveint.runtime.conventions import position_layout, velocity_rate
+    from moveint.runtime.policy import PolicyOptions  # here: policy imports this module lazily
 
     return {
         "moveint.dataset": cfg["dataset"],
@@ -187,10 +188,10 @@ def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
                            "built from tracked frames (no padding); feed h_new back as h; a "
                            "missing frame (or one whose joint moved faster than max_speed, a "
                            "glitch) is filled linearly from its neighbours when the next good "
-                           "one arrives, up to max_gap (default 5) in a row; after a longer gap "
-                           "the window refills from scratch while h is kept; reset h to zeros "
-                           "only at a new interaction. docs/runtime.md of moveint describes "
-                           "each rule"),
+                           f"one arrives, up to max_gap (default {PolicyOptions.max_gap}) in a "
+                           "row; after a longer gap the window refills from scratch while h "
+                           "is kept; reset h to zeros only at a new interaction. "
+                           "docs/runtime.md of moveint describes each rule"),
         "moveint.weights_sha256": sha,
         "moveint.config": json.dumps(cfg["model"]),
     }

@@ -63,8 +63,9 @@ class FeatureStream:
 
     @property
     def last_position(self) -> np.ndarray | None:
-        """The last processed input frame's positions (n_pos,), None after a (re)start."""
-        return self._prev_pos
+        """The last processed input frame's positions (n_pos,); None after a (re)start, and when
+        the gap since exceeds max_gap (the next frame restarts the window)."""
+        return None if self.missing > self.max_gap else self._prev_pos
 
     def interrupt(self) -> None:
         """The time base is lost (e.g. the clock stepped back): the next frame restarts."""

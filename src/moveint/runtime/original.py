@@ -13,6 +13,7 @@ tensors are ``robot_std.{weight,bias}`` (a bare Linear there, ``robot_std.0`` he
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pickle
 import re
@@ -64,9 +65,10 @@ def _not_a_checkpoint(path: Path) -> str | None:
     """Why ``path`` cannot be an intact ``torch.save`` file, from its bytes; None if it may be."""
     with path.open("rb") as f:
         head = f.read(32)
-    if head[:4] == b"PK\x03\x04" and not zipfile.is_zipfile(path):
+    is_zip = zipfile.is_zipfile(path)  # reads the end of the file: once
+    if head[:4] == b"PK\x03\x04" and not is_zip:
         return "a truncated or damaged zip archive (an interrupted download?); download it again"
-    if zipfile.is_zipfile(path):
+    if is_zip:
         try:
             with zipfile.ZipFile(path) as z:
                 if not any(n.endswith("data.pkl") for n in z.namelist()):
@@ -162,13 +164,14 @@ def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
                                   "not a tensor")
         k = k.removeprefix("module.")  # saved from nn.DataParallel
         out[RENAMES.get(k, k)] = v.detach().to(torch.float32).contiguous()
-    bad = [k for k, v in out.items() if not torch.isfinite(v).all()]
+    peak = {k: float(v.abs().max()) for k, v in out.items() if v.numel()}  # NaN propagates
+    bad = [k for k, p in peak.items() if not math.isfinite(p)]
     if bad:
         raise CheckpointError(f"{path}: non-finite weights (NaN or inf) in {bad[:4]}: the training "
                               "diverged or the file is damaged; every prediction would be NaN")
-    big = max(out, key=lambda k: float(out[k].abs().max()) if out[k].numel() else 0.0)
-    if out[big].numel() and float(out[big].abs().max()) > 1e4:  # trained MoVEInts stay near 1
-        warnings.warn(f"{path}: weights up to {float(out[big].abs().max()):.3g} in '{big}': the "
+    big = max(peak, key=peak.__getitem__, default=None)
+    if big is not None and peak[big] > 1e4:  # trained MoVEInts stay near 1
+        warnings.warn(f"{path}: weights up to {peak[big]:.3g} in '{big}': the "
                       "file may be damaged (the legacy torch.save format has no checksum); check "
                       "the imported run's scores", MoveintWarning, stacklevel=3)
     return out

@@ -30,6 +30,7 @@ import numpy as np
 
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
+from moveint.datasets.formats import MAX_POSITION
 from moveint.errors import CheckpointError, ConfigError, MoveintWarning
 from moveint.runtime.conventions import (
     SAME_RATE,
@@ -286,24 +287,18 @@ class ReactivePolicy:
         self.limits = parse_limits(opts.limits, info)
         self.max_delta = (None if opts.max_delta is None else
                           self._vector(opts.max_delta, "max_delta", scalar_ok=True))
-        self.initial_command = (None if opts.initial_command is None else
-                                self._vector(opts.initial_command, "initial_command"))
-        if self.initial_command is not None and not np.isfinite(self.initial_command).all():
-            raise ConfigError(f"initial_command={opts.initial_command!r}: must be finite (it is "
-                              "sent before the first prediction)")
-        self._initial_clamped = False
-        if self.initial_command is not None:
-            if self.limits is not None:  # the limits hold for every command sent, this one too
-                inside = np.clip(self.initial_command, *self.limits)
-                self._initial_clamped = bool((inside != self.initial_command).any())
-                self.initial_command = inside
-            self._readonly(self.initial_command)
+        self.initial_command, self._initial_clamped = (
+            (None, False) if opts.initial_command is None else
+            self._command_arg(opts.initial_command, "initial_command", " (it is sent before the "
+                              "first prediction)"))
         self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
                            else BodyFrame(origin=default_origin(info.name)))  # own copy: state
         self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
         # the largest joint displacement of one input frame that is not a glitch
+        self._guard = opts.max_speed is not None
         self._max_jump = (math.inf if opts.max_speed is None else
                           opts.max_speed / self.convention.input_rate)
+        self._period = 1.0 / self.convention.input_rate  # s between input frames
         self._cmd: np.ndarray | None = None  # the command sent (held), read-only
         self._h0 = np.zeros(model.hidden_size)
         self._h0.flags.writeable = False
@@ -316,7 +311,6 @@ class ReactivePolicy:
         empty = np.zeros(0)
         self._max_delta = empty if self.max_delta is None else self.max_delta
         self._warned_first = False  # the unlimited-first-command warning (once)
-        self._limits_rate = self.max_delta is not None and bool(np.isfinite(self.max_delta).any())
         self._lo, self._hi = (empty, empty) if self.limits is None else self.limits
         self._post = bool(opts.smoothing or self.max_delta is not None or self.limits is not None)
         self._warm_helpers(out)
@@ -351,19 +345,19 @@ class ReactivePolicy:
         step, cfg = _make_backend(backend, run, weights, onnx_path)
         info = registry.info_for_run(cfg)
         exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
-        if exported is not None:
-            with warnings.catch_warnings():  # checked when exported, and in __init__ below
+        if exported is not None and "limits" not in options:  # the limits chosen at export
+            opts = dataclasses.replace(opts, limits=json.loads(exported))
+        policy = cls(step, info, cfg["model"], opts, cfg.get("observation_stats"))
+        if exported is not None and "limits" in options:
+            with warnings.catch_warnings():  # the file's limits were checked when exported
                 warnings.simplefilter("ignore", MoveintWarning)
                 file_limits = parse_limits(json.loads(exported), info)
-                given = parse_limits(opts.limits, info)
-            if "limits" not in options:  # the limits chosen at export, not the dataset default
-                opts = dataclasses.replace(opts, limits=json.loads(exported))
-            elif not _same_limits(given, file_limits):
+            if not _same_limits(policy.limits, file_limits):
                 warnings.warn(f"{onnx_path or run}: exported with limits {exported}, but "
                               f"limits={opts.limits!r} was given: the policy clamps to the "
                               "given ones (it post-processes robot[0], not the file's "
                               "command)", MoveintWarning, stacklevel=2)
-        return cls(step, info, cfg["model"], opts, cfg.get("observation_stats"))
+        return policy
 
     # -- state ---------------------------------------------------------------------------------
     def reset(self, command: Sequence[float] | None = None) -> None:
@@ -375,10 +369,7 @@ class ReactivePolicy:
         robot's current command (e.g. its joint angles now) to hold and move from instead.
         """
         if command is not None:
-            c = self._vector(command, "reset(command=...)")
-            if not np.isfinite(c).all():
-                raise ConfigError(f"reset(command={command!r}): must be finite")
-            self._cmd = self._readonly(c if self.limits is None else np.clip(c, *self.limits))
+            self._cmd = self._command_arg(command, "reset(command=...)")[0]
         elif self._cmd is None:
             self._cmd = self.initial_command
         self._stream.reset()
@@ -488,7 +479,7 @@ class ReactivePolicy:
             t = math.nan
         if not math.isfinite(t):
             raise ObservationError(f"stamp={stamp!r}: must be a finite time in seconds")
-        rate, gap = self.convention.input_rate, self.options.max_gap
+        rate, gap, period = self.convention.input_rate, self.options.max_gap, self._period
         if self._stamp is None:
             if self._frame >= 0:  # frames of this interaction came without stamps
                 raise ObservationError("a stamp after unstamped frames; give every frame its "
@@ -498,7 +489,6 @@ class ReactivePolicy:
             return
         self._check_rate(t - self._received)  # type: ignore[operator]
         self._received = t
-        period = 1.0 / rate
         slots = round((t - self._clock) / period)  # frame periods since the previous frame
         if slots <= 0:
             if t >= self._stamp - (gap + 1) / rate:
@@ -582,6 +572,16 @@ class ReactivePolicy:
                 f"{', '.join(self.layout)} ({self.info.human_units.split(' (')[0]}, the dataset's "
                 "body frame); velocities are computed by the policy")
 
+    def _command_arg(self, v: Sequence[float], what: str, why: str = ""
+                     ) -> tuple[np.ndarray, bool]:
+        """A command given by the caller, finite and clamped to the limits (the limits hold for
+        every command sent), read-only; and whether clamping changed it."""
+        c = self._vector(v, what)
+        if not np.isfinite(c).all():
+            raise ConfigError(f"{what} {v!r}: must be finite{why}")
+        inside = c if self.limits is None else np.clip(c, *self.limits)
+        return self._readonly(inside), bool((inside != c).any())
+
     def _vector(self, v: float | Sequence[float], what: str, scalar_ok: bool = False
                 ) -> np.ndarray:
         try:
@@ -605,10 +605,9 @@ class ReactivePolicy:
                 self._pre_motion, self._pre_frame = self._ref, self._frame
                 return self._result("waiting")
             # a glitch must not start the interaction: held like a missing frame
-            if max_joint_step(motion, self._pre_motion) > \
-                    self._max_jump * (self._frame - self._pre_frame):
+            if self._glitch(motion, self._pre_motion, self._frame - self._pre_frame):
                 return self._missing("jump")
-            self._pre_motion, self._pre_frame = motion.copy(), self._frame
+            self._pre_motion, self._pre_frame = motion, self._frame  # motion is a fresh array
             moved = max_joint_step(motion, self._ref)
             if moved <= self.options.start_threshold:  # type: ignore[operator]
                 self._pre = raw.copy()
@@ -625,7 +624,7 @@ class ReactivePolicy:
         else:
             pos = raw
         if self._fresh:
-            if self.options.check_units and np.abs(pos).max() > 10.0:
+            if self.options.check_units and np.abs(pos).max() > MAX_POSITION:
                 fix = ("pass body_frame=BodyFrame(..., scale=0.001 or 0.01) to from_run"
                        if frame is not None else "divide the positions by 1000 (or 100 for "
                        "centimetres) before step(); BodyFrame(scale=...) applies only to "
@@ -633,15 +632,14 @@ class ReactivePolicy:
                 if frame is not None:
                     frame.reset()  # do not keep a body frame fixed from a rejected frame
                 raise ObservationError(f"first frame {np.round(pos, 3).tolist()} lies more than "
-                                       "10 m from the origin; positions must be metres in the "
+                                       f"{MAX_POSITION:g} m from the origin; positions must be metres in the "
                                        f"dataset's body frame (millimetres or centimetres? {fix}). "
                                        "Nothing was fed to the model; the next frame is checked "
                                        "again")
             self._fresh = False  # only a frame that passed the check starts the stream
-        last, slots = self._stream.last_position, self._stream.missing + 1
+        last = self._stream.last_position  # None when this frame (re)starts the window
         # a tracker glitch (sentinel value, unit slip) is held like a missing frame
-        if (last is not None and slots <= self.options.max_gap + 1
-                and max_joint_step(pos, last) > self._max_jump * slots):
+        if last is not None and self._glitch(pos, last, self._stream.missing + 1):
             return self._missing("jump")
         if self._seen is not None:
             self._check_convention(pos)
@@ -659,6 +657,10 @@ class ReactivePolicy:
                             filled=self._stream.last_filled,
                             restarted=self._stream.last_restarted)
 
+    def _glitch(self, pos: np.ndarray, last: np.ndarray, frames: int) -> bool:
+        """A joint moved faster than max_speed over ``frames`` input frames since ``last``."""
+        return self._guard and max_joint_step(pos, last) > self._max_jump * frames
+
     def _warm_helpers(self, out: np.ndarray) -> None:
         """Compile the small numba helpers now, on the array types step() passes them (read-only
         model output and commands): with a cold numba cache they cost ~1 s of stalls on an
@@ -666,11 +668,10 @@ class ReactivePolicy:
         d = self.frame_dim
         ro = np.zeros(d)
         ro.flags.writeable = False
-        for has_prev in (False, True):
-            post_command(ro, ro, has_prev, self.options.smoothing, self._max_delta, self._lo,
-                         self._hi, np.empty(d))
+        # one call per signature (numba specialises on types, not values)
+        post_command(ro, ro, True, self.options.smoothing, self._max_delta, self._lo, self._hi,
+                     np.empty(d))
         all_finite(out)
-        all_finite(np.zeros(self.n_pos))
         max_joint_step(np.zeros(self.n_pos), np.zeros(self.n_pos))
         stream = FeatureStream(self.convention, self.n_pos, self.window, self.options.max_gap)
         for k in range(self.window + 2):  # the direct path, the first frame and a filled gap
@@ -713,7 +714,7 @@ class ReactivePolicy:
         if not self._post:
             self._cmd = raw  # read-only view of the model output
             return False, False
-        if prev is None and self._limits_rate and not self._warned_first:
+        if prev is None and not self._warned_first and np.isfinite(self._max_delta).any():
             self._warned_first = True  # once per policy: the loop's first command
             warnings.warn(f"{self.info.name}: max_delta limits each command's change from the "
                           "previous one, but this first command has none: it is sent as "
