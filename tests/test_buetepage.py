@@ -13,6 +13,7 @@ import torch
 import moveint.datasets as mds
 import moveint.training.buetepage_method as bm  # registers the "buetepage" method
 from moveint.datasets import InteractionDataset, Trajectory
+from moveint.datasets.download import sha256_of
 from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import evaluate, score
 from moveint.models.blocks import kl_diag_gaussians
@@ -383,6 +384,30 @@ def test_resume_after_kill_matches_uninterrupted(tmp_path, monkeypatch) -> None:
         (s, e) for s in ("human_vae", "robot_vae", "tdm", "hri") for e in range(3)]
 
 
+def test_a_kill_between_the_weights_and_the_resume_state_resumes_to_the_same_weights(
+        tmp_path, monkeypatch) -> None:
+    ds = _fake("buetepage-yumi", per_action=1)
+    kw = dict(seed=1, epochs=3, progress=False, checkpoint_every=2)
+    full = bm.fit(ds, tmp_path / "full", **kw)
+    real, calls = ck.save_state, {"n": 0}
+
+    def dies(*a: object, **k: object) -> None:
+        calls["n"] += 1
+        if calls["n"] == 6:  # 2 per stage; the 6th: tdm's end, after its weights were saved
+            raise KeyboardInterrupt
+        real(*a, **k)
+
+    monkeypatch.setattr(ck, "save_state", dies)
+    with pytest.raises(KeyboardInterrupt):
+        bm.fit(ds, tmp_path / "cut", **kw)
+    monkeypatch.setattr(ck, "save_state", real)
+    bm.fit(ds, tmp_path / "cut", **kw)
+    assert _weights_equal(full, tmp_path / "cut")
+    rows = [json.loads(line) for line in (tmp_path / "cut" / ck.HISTORY).read_text().splitlines()]
+    assert [(r["stage"], r["epoch"]) for r in rows] == [
+        (s, e) for s in ("human_vae", "robot_vae", "tdm", "hri") for e in range(3)]
+
+
 def test_a_run_being_trained_is_locked(tmp_path) -> None:
     ds = _fake("buetepage-yumi", per_action=1)
     with bm._locked(tmp_path / "r"), pytest.raises(CheckpointError, match="another process"):
@@ -434,7 +459,7 @@ def test_short_real_runs_beat_a_constant_prediction(tmp_path, data_dir) -> None:
     hhi = tmp_path / "nuisi-hhi" / "bp"
     cfg = json.loads((pepper / ck.CONFIG).read_text())
     assert cfg["human_side"]["run"] == str(hhi) and cfg["human_side"]["dataset"] == "nuisi-hhi"
-    assert cfg["human_side"]["weights_sha256"] == bm._sha256(hhi / ck.BEST)
+    assert cfg["human_side"]["weights_sha256"] == sha256_of(hhi / ck.BEST)
     hw, pw = ck.load_weights(hhi / ck.BEST), ck.load_weights(pepper / ck.BEST)
     assert all(torch.equal(pw[k], v) for k, v in hw.items())  # human VAE, tdm_1, tdm_2
     assert json.loads((hhi / ck.CONFIG).read_text())["train"]["seed"] == 0

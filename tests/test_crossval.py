@@ -103,3 +103,17 @@ def test_folds_that_cannot_score_every_action_are_refused_before_training(tmp_pa
     with pytest.raises(ConfigError, match=r"fold 1 holds out no trajectory of \['wave', 'push'\]"):
         cross_validate(path, tmp_path / "cv", config=TrainConfig(epochs=1))
     assert not (tmp_path / "cv").exists()
+
+
+def test_cross_validate_records_the_file_it_read(tmp_path, data_dir, capsys):
+    from moveint.cli import main
+    from moveint.datasets import load
+
+    argv = ["cross-validate", "--dataset", "nuisi-pepper", "--data-dir", str(data_dir), "--out",
+            str(tmp_path / "cv"), "--epochs", "1", "--folds", "1", "--seeds", "0"]
+    assert main(argv) == 0
+    record = json.loads((tmp_path / "cv" / "crossval.json").read_text())
+    info = load("nuisi-pepper", "train", data_dir).info
+    assert record["data_file"] == info.file and str(data_dir) in record["data_file"]
+    assert record["data_sha256"] == info.sha256 and len(info.sha256) == 64
+

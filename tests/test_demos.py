@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import html
 import shutil
 import subprocess
 import sys
@@ -430,12 +431,18 @@ def test_robot_units_are_converted_or_questioned_like_the_humans(tmp_path):
     # joint angles in degrees: warned about as radians, converted when labelled
     joints = [(h, np.degrees(r), a) for h, r, a in (_demo(0, rng) for _ in range(2))]
     kw = dict(action_names=["wave"], human_joints=JOINTS, robot_joints=ROBOT, sample_rate=20)
-    with pytest.warns(MoveintWarning, match=r"robot angle is .* rad \(more than a full turn\).*'deg'"):
+    with pytest.warns(MoveintWarning, match=r"robot angle is .* rad \(more than a full turn\).*'deg'") as rec:
         save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], **kw)
-    path = save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], robot_units="deg", **kw)
-    ds = load(str(path), "train")
-    np.testing.assert_allclose(ds[0].robot, np.radians(joints[0][1]), rtol=1e-12)
-    assert ds.info.robot_units == "rad"
+    assert rec[0].filename == __file__
+    for spelled in ("deg", "Degs", "degrees"):
+        path = save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], robot_units=spelled, **kw)
+        ds = load(str(path), "train")
+        np.testing.assert_allclose(ds[0].robot, np.radians(joints[0][1]), rtol=1e-12)
+        assert ds.info.robot_units == "rad"
+    rad = [(h, np.radians(r), a) for h, r, a in joints]
+    path = save_demos(tmp_path / "r.npz", "rr", rad, rad[:1], robot_units="rads", **kw)
+    np.testing.assert_allclose(load(str(path), "train")[0].robot, rad[0][1], rtol=1e-12)
+    assert load(str(path), "train").info.robot_units == "rad"
 
 
 def test_an_action_without_training_demonstrations_is_noted_in_the_scores(tmp_path):
@@ -454,6 +461,10 @@ def test_an_action_without_training_demonstrations_is_noted_in_the_scores(tmp_pa
     assert result.unseen == ["push"] and result.to_dict()["unseen_actions"] == ["push"]
     assert "no training trajectory of ['push']" in format_table(result)
     assert evaluate(run, "train", save=False).unseen == []
+    from moveint import viz
+
+    page = html.unescape(viz.write_report([run], tmp_path / "r.html", figures=False).read_text())
+    assert result.unseen_note() in page  # the HTML report says it too
 
 
 def test_cartesian_command_units_and_a_workspace_box(tmp_path):

@@ -12,6 +12,7 @@ import torch
 
 import moveint.training.mild_method as mm
 from moveint.datasets import load
+from moveint.datasets.download import sha256_of
 from moveint.errors import CheckpointError
 from moveint.evaluation.evaluate import evaluate, score
 from moveint.models import gmr
@@ -242,7 +243,7 @@ def test_nuisi_hhi_stage_then_pepper_hri_stage(tmp_path, data_dir):
     cfg = json.loads((run / ck.CONFIG).read_text())
     assert cfg["stage"] == "hri" and cfg["dims"] == [90, 20]
     assert cfg["human_model"]["run"] == str(hhi.resolve())
-    assert cfg["human_model"]["model_sha256"] == mm._sha256(hhi / ck.BEST)
+    assert cfg["human_model"]["model_sha256"] == sha256_of(hhi / ck.BEST)
     assert "from scratch" in cfg["deviation"]
     assert _test_error(run, data_dir) < 0.7 * _constant_error("nuisi-pepper", data_dir)
     # the human VAE and HMMs are frozen copies of the HHI stage

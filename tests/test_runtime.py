@@ -366,7 +366,8 @@ def test_wrong_length_observation_names_the_layout(tmp_path):
         policy.step(["a"] * 9)
     # text that numpy would parse, and booleans numpy would read as 1.0, are not positions
     for bad in (["0.1"] * 9, np.array(["0.1"] * 9), [True] * 9, np.array([0.1] * 8 + ["0.1"], object),
-                [True] + [0.1] * 8, [[0.1, 0.2, np.True_]] * 3):
+                [True] + [0.1] * 8, [[0.1, 0.2, np.True_]] * 3,
+                [np.full(3, 0.1), np.full(3, 0.2), np.ones(3, bool)]):  # rows as arrays
         with pytest.raises(ObservationError, match="not numeric"):
             policy.step(bad)
     masked = np.ma.masked_array(np.full(9, 0.2), mask=[True] + [False] * 8)  # untracked joint
@@ -857,8 +858,9 @@ def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
 
 def test_bad_limits_and_rates_raise_config_errors(tmp_path):
     run = random_run(tmp_path)
-    with pytest.warns(MoveintWarning, match=r"bounds up to 166 .* radians .*degrees\?"):
+    with pytest.warns(MoveintWarning, match=r"bounds up to 166 .* radians .*degrees\?") as rec:
         ReactivePolicy.from_run(run, FAST[0], limits={"RElbowRoll": (-166, 166)})
+    assert rec[0].filename == __file__  # the user's call, not a line inside moveint
     for limits, match in [({"RElbowRoll": (0.1,)}, "must be a pair"),
                           (([0, 0, 0], [1, 1, 1]), "a number or 4 numbers"),
                           ({"Foo": (0, 1)}, "unknown joint"), ("pepper", "give 'default'"),

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 import torch
+from safetensors import safe_open
 
 import moveint.datasets as mds
 from moveint.cli import main
@@ -52,6 +53,35 @@ def test_resume_after_kill_matches_uninterrupted(tmp_path, kill_training, ema):
     assert all(torch.equal(b1[k], b2[k]) for k in b1)
     rows = [json.loads(line) for line in (tmp_path / "cut" / ck.HISTORY).read_text().splitlines()]
     assert [r["epoch"] for r in rows] == [0, 1, 2, 3]
+
+
+def test_a_kill_while_the_epoch_is_being_saved_resumes_to_the_same_weights(tmp_path, monkeypatch):
+    """Killed after epoch 1's weights and history row were written but before its resume state:
+    the resumed run redoes epoch 1 from epoch 0's state (weights and optimizer together)."""
+    cfg = TrainConfig(epochs=3, seed=2, refit=False)
+    full = train("synthetic", tmp_path / "full", config=cfg, progress=False, tensorboard=False)
+    real, calls = ck.save_state, {"n": 0}
+
+    def dies(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return real(*a, **k)
+
+    monkeypatch.setattr(ck, "save_state", dies)
+    with pytest.raises(KeyboardInterrupt):
+        train("synthetic", tmp_path / "cut", config=cfg, progress=False, tensorboard=False)
+    monkeypatch.setattr(ck, "save_state", real)
+    cut = tmp_path / "cut"
+    assert ck.load_state(cut / ck.STATE)["epoch"] == 0
+    with safe_open(str(cut / ck.LAST), "pt") as f:
+        assert f.metadata()["epoch"] == "1"  # the weights ran ahead of the resume state
+    train("synthetic", cut, resume=True, progress=False, tensorboard=False)
+    for name in (ck.LAST, ck.BEST):
+        w1, w2 = _weights(full, name), _weights(cut, name)
+        assert all(torch.equal(w1[k], w2[k]) for k in w1)
+    rows = [json.loads(line) for line in (cut / ck.HISTORY).read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [0, 1, 2]
 
 
 def test_validation_split_excludes_test_and_is_recorded(tmp_path):
@@ -261,8 +291,9 @@ def test_patience_without_a_validation_trajectory_is_refused(tmp_path):
             train(path, tmp_path / "r", config=cfg, progress=False, tensorboard=False)
         assert not (tmp_path / "r").exists()
     with pytest.warns(MoveintWarning, match="holds out no trajectory at all: no model selection, "
-                                            "the last epoch is kept"):
+                                            "the last epoch is kept") as rec:
         train(path, tmp_path / "r", config=TrainConfig(epochs=1), progress=False, tensorboard=False)
+    assert {r.filename for r in rec} == {__file__}  # points at the user's call
     assert ck.load_json(tmp_path / "r" / ck.CONFIG)["splits"]["val"] == []
 
 
@@ -311,6 +342,7 @@ def test_a_very_long_trajectory_is_warned_about_before_memory_runs_out(tmp_path,
     from moveint.errors import MoveintWarning
 
     monkeypatch.setattr(tr, "LONG_TRAJECTORY", 50)  # synthetic trajectories are ~100 frames
-    with pytest.warns(MoveintWarning, match=r"has \d+ frames; a step keeps all its windows"):
+    with pytest.warns(MoveintWarning, match=r"has \d+ frames; a step keeps all its windows") as rec:
         train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
               tensorboard=False)
+    assert rec[0].filename == __file__

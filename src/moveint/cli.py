@@ -225,9 +225,9 @@ def _cross_validate(args: argparse.Namespace) -> None:
               jobs=args.jobs)
     results = cross_validate(args.dataset, args.out,
                              config=dataclasses.replace(default, **study), **kw)
-    info = mds.info(args.dataset)
-    record = {"dataset": info.name, "data_file": info.file, "unit": info.error_unit, "setting": study,
-              "results": results_to_dict(results)}
+    info = mds.load(args.dataset, "train", args.data_dir).info  # the file read (cached load)
+    record = {"dataset": info.name, "data_file": info.file, "data_sha256": info.sha256,
+              "unit": info.error_unit, "setting": study, "results": results_to_dict(results)}
     if args.against:
         # the reference: finished runs are re-used; missing ones are trained with the defaults
         reference = cross_validate(args.dataset, args.against, config=default, **kw)

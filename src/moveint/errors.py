@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+import sys
+import warnings
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
 
 class MoveintError(Exception):
     """Base class of every error moveint raises on purpose."""
@@ -45,3 +51,13 @@ class UnpublishedDataWarning(MoveintWarning):
 
 class DataChangedWarning(MoveintWarning):
     """The data file read is not byte for byte the one a run was trained on."""
+
+
+def warn(message: str, category: type[Warning]) -> None:
+    """``warnings.warn`` pointed at the first frame outside moveint: the user's own call,
+    whichever path inside the package led here (a fixed ``stacklevel`` is right for one path only)."""
+    frame, level = sys._getframe(1), 2  # level 2: the caller of this function
+    while frame is not None and frame.f_code.co_filename.startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level)
+

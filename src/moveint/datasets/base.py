@@ -77,7 +77,7 @@ class InteractionDataset(Sequence[Trajectory]):
     def __len__(self) -> int:
         return len(self.trajectories)
 
-    def __getitem__(self, i):  # type: ignore[override]
+    def __getitem__(self, i: int) -> Trajectory:  # type: ignore[override]
         return self.trajectories[i]
 
     def __iter__(self) -> Iterator[Trajectory]:

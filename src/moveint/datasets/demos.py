@@ -27,7 +27,6 @@ import json
 import math
 import numbers
 import os
-import warnings
 from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
@@ -38,7 +37,7 @@ from moveint.datasets.base import DatasetInfo, Trajectory
 from moveint.datasets.formats import MAX_POSITION, check_trajectory
 from moveint.datasets.transforms import with_velocity
 from moveint.datasets.windowing import WINDOW
-from moveint.errors import DataError, MoveintWarning
+from moveint.errors import DataError, MoveintWarning, warn
 
 FORMAT = "moveint-demos/1"
 SPLITS = ("train", "test")
@@ -66,11 +65,11 @@ def _raw_columns(meta: dict) -> tuple[int, int]:
 
 def _info(meta: dict, path: Path | None) -> DatasetInfo:
     if meta.get("human_units") in ("mm", "cm"):  # written before save_demos converted them
-        warnings.warn(f"{path}: human positions are labelled {meta['human_units']!r} and stored "
-                      "unconverted (a file written before moveint converted them to metres); "
-                      "the runtime takes metres. Re-write it with save_demos(..., human_units="
-                      f"{meta['human_units']!r}) (or `moveint data from-csv --human-units "
-                      f"{meta['human_units']}`) to convert.", MoveintWarning, stacklevel=4)
+        warn(f"{path}: human positions are labelled {meta['human_units']!r} and stored "
+             "unconverted (a file written before moveint converted them to metres); "
+             "the runtime takes metres. Re-write it with save_demos(..., human_units="
+             f"{meta['human_units']!r}) (or `moveint data from-csv --human-units "
+             f"{meta['human_units']}`) to convert.", MoveintWarning)
     if meta["robot_kind"] == "joints":
         robot_layout = tuple(f"robot.{j}" for j in meta["robot_joints"])
         err = dict(error_groups=len(robot_layout), error_coords=1, error_scale=1.0,
@@ -130,9 +129,14 @@ _UNIT_NAMES = {"meter": "m", "metre": "m", "centimeter": "cm", "centimetre": "cm
 
 
 def _unit(name: str) -> str:
-    """"metres", "Degrees", ... as the short names the tables above use (others unchanged)."""
+    """"metres", "Degrees", "rads", ... as the short names the tables above use (others unchanged)."""
     key = str(name).strip().lower()
-    return _UNIT_NAMES.get(key.removesuffix("s"), key if key in {*HUMAN_SCALE, *ANGLE_SCALE} else name)
+    for k in (key, key.removesuffix("s")):  # a plural: "degs", "cms"
+        if k in HUMAN_SCALE or k in ANGLE_SCALE:
+            return k
+        if k in _UNIT_NAMES:
+            return _UNIT_NAMES[k]
+    return name
 MAX_ANGLE = 2 * math.pi  # rad: beyond a full turn a demonstration is likely in degrees
 
 
@@ -242,9 +246,9 @@ def _check_robot_range(r: np.ndarray, kind: str, units: str, given: str, where: 
     if kind == "cartesian":
         _check_positions(r, "a robot point", "points", "robot_units", given, where)
     if kind == "joints" and units == "rad" and (far := float(np.abs(r).max())) > MAX_ANGLE:
-        warnings.warn(f"{where}: a robot angle is {far:.4g} rad (more than a full turn), read as "
-                      f"{given}: if the angles are degrees, pass robot_units='deg' "
-                      "(--robot-units deg) to convert them", MoveintWarning, stacklevel=3)
+        warn(f"{where}: a robot angle is {far:.4g} rad (more than a full turn), read as "
+             f"{given}: if the angles are degrees, pass robot_units='deg' "
+             "(--robot-units deg) to convert them", MoveintWarning)
 
 
 def _names(v: Sequence[str]) -> Sequence[str]:

@@ -7,7 +7,6 @@ the trajectory and the frame.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from moveint.datasets.base import Trajectory
 from moveint.datasets.retarget import pepper_right_arm
 from moveint.datasets.transforms import resample, with_velocity
 from moveint.datasets.windowing import WINDOW
-from moveint.errors import DataError, MoveintWarning
+from moveint.errors import DataError, MoveintWarning, warn
 
 # Upstream index ranges per action (PROTOCOL.md §1): trajectories are sorted by action. NuiSI
 # files carry one label per trajectory, which the reader uses; its ranges are kept as the
@@ -74,11 +73,10 @@ def _actions(ends: tuple[int, ...], n: int, where: str,
     if n == ends[-1]:
         ranged = np.searchsorted(np.asarray(ends), np.arange(n), side="right")
         if own is not None and (own != ranged).any():
-            warnings.warn(f"{where}: the file's labels of {int((own != ranged).sum())} of {n} "
-                          "trajectories disagree with the published action order "
-                          "(PROTOCOL.md §1), which is used. If the file was reordered or "
-                          "re-preprocessed, restore the upstream order.", MoveintWarning,
-                          stacklevel=3)
+            warn(f"{where}: the file's labels of {int((own != ranged).sum())} of {n} "
+                 "trajectories disagree with the published action order "
+                 "(PROTOCOL.md §1), which is used. If the file was reordered or "
+                 "re-preprocessed, restore the upstream order.", MoveintWarning)
         return ranged
     if own is not None:
         return own

@@ -5,11 +5,10 @@ from __future__ import annotations
 import difflib
 import functools
 import os
-import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import platformdirs
@@ -25,6 +24,7 @@ from moveint.errors import (
     DataError,
     DataNotFoundError,
     UnpublishedDataWarning,
+    warn,
 )
 
 UPSTREAM = "https://raw.githubusercontent.com/souljaboy764/phd_utils/b6a72a3/data_preproc"
@@ -43,20 +43,23 @@ PARTNER = _arm("partner", ARM)
 YUMI = tuple(f"yumi.joint_{i}_r" for i in range(1, 8))
 
 
+Reader = Callable[[Path, dict[str, np.ndarray], str], list[Trajectory]]  # (file, arrays, split)
+
+
 @dataclass(frozen=True)
 class DatasetSpec:
     info: DatasetInfo
-    reader: Callable[[Path, dict[str, np.ndarray], str], list[Trajectory]]
+    reader: Reader
     generated: bool = False  # True: made in memory (synthetic), no file
 
 
-def _cartesian(**kw) -> dict:
+def _cartesian(**kw: Any) -> dict:
     return dict(robot_units="m (pos), m/frame (vel)", error_groups=6, error_coords=3,
                 error_scale=100.0, error_unit="x100 (paper's 'cm')", robot_is_cartesian=True,
                 **kw)
 
 
-def _joints(n: int, **kw) -> dict:
+def _joints(n: int, **kw: Any) -> dict:
     return dict(robot_units="rad", error_groups=n, error_coords=1, error_scale=1.0,
                 error_unit="rad^2", **kw)
 
@@ -71,7 +74,8 @@ _BP = dict(file="buetepage/traj_data.npz", url=f"{UPSTREAM}/buetepage/traj_data.
            action_names=FOUR_ACTIONS, sample_rate=20.0, source_rate=100.0, human_layout=HUMAN)
 
 
-def _nuisi_reader(robot, factor=None, ranges=None):
+def _nuisi_reader(robot: Callable[[np.ndarray], np.ndarray], factor: float | None = None,
+                  ranges: dict[str, tuple[int, ...]] | None = None) -> Reader:
     def read(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
         r = None if ranges is None else ranges[split]
         return formats.nuisi_like(path, arrays, split, robot, factor, r)
@@ -249,8 +253,8 @@ def _check_same_data(config: dict, info_: DatasetInfo, run: str | os.PathLike) -
                 "pass the demonstrations file the run was trained on (--dataset PATH.npz).")
     changed = data_change(config, info_)
     if changed:
-        warnings.warn(f"{run} {changed}: it changed since, so these results are for other data "
-                      "than the run was trained on.", DataChangedWarning, stacklevel=3)
+        warn(f"{run} {changed}: it changed since, so these results are for other data "
+             "than the run was trained on.", DataChangedWarning)
 
 
 def data_change(config: dict, info_: DatasetInfo) -> str:
@@ -442,12 +446,12 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
         # still be able to train and evaluate on it. What must not happen is a silent mix-up
         # with the paper: runs record this sha256 (data_record) and evaluation omits the
         # paper's columns for it (evaluation.paper.paper_note), so the warning is the reminder.
-        warnings.warn(
+        warn(
             f"{path}: sha256 {read.sha256}, but the published '{name}' file ({info_.file}) has "
             f"sha256 {info_.sha256}: this is not the published data, so results on it are not "
             f"comparable with the paper's Table II. Fix: `moveint data download {name}` "
             "restores the published file (ignore this if you changed the data on purpose).",
-            UnpublishedDataWarning, stacklevel=3)
+            UnpublishedDataWarning)
 
 
 @functools.lru_cache(maxsize=4)

@@ -14,6 +14,7 @@ import pickle
 import zipfile
 import zlib
 from pathlib import Path
+from typing import Any, NoReturn
 
 import numpy as np
 from numpy.lib import format as npformat
@@ -39,7 +40,7 @@ class _ArrayOnlyUnpickler(pickle.Unpickler):
         super().__init__(file)
         self._source = source
 
-    def find_class(self, module: str, name: str):  # noqa: ANN201 - pickle protocol
+    def find_class(self, module: str, name: str) -> Any:  # the pickle protocol's hook
         if (module, name) in _ALLOWED_GLOBALS:
             return super().find_class(module, name)
         raise UnsafeFileError(
@@ -48,7 +49,7 @@ class _ArrayOnlyUnpickler(pickle.Unpickler):
             "file with `moveint data download NAME` if it should be an upstream data file."
         )
 
-    def persistent_load(self, pid):  # noqa: ANN001, ANN201 - pickle protocol
+    def persistent_load(self, pid: Any) -> NoReturn:  # the pickle protocol's hook
         raise UnsafeFileError(f"{self._source}: refusing to load a persistent pickle id")
 
 

@@ -39,6 +39,11 @@ class EvalResult:
         return paper_note(self.dataset, self.split, {s.action: s.trajectories for s in self.scores},
                           self.data_sha256)
 
+    def unseen_note(self) -> str:
+        """Says which scored actions the run had no training trajectory of ("" when none)."""
+        return (f"note: the run had no training trajectory of {self.unseen}: those rows score "
+                "actions the model never saw") if self.unseen else ""
+
     def to_dict(self) -> dict:
         # "data" was added later: readers of older eval_*.json files find no such key
         return {"run": self.run, "method": self.method, "dataset": self.dataset,
@@ -64,20 +69,31 @@ def evaluate(run_dir: str | os.PathLike, split: str = "test",
     predictor = load_predictor(run)
     cfg = predictor.config
     ds = load_for_run(cfg, split, data_dir, dataset, run)
-    name = ds.name
-    dims = cfg.get("dims") or [cfg["model"]["input_dim"], cfg["model"]["target_dim"]]
-    if tuple(dims) != (ds.info.input_dim, ds.info.target_dim):
-        raise CheckpointError(f"{run}: model {dims[0]}->{dims[1]} does not fit '{name}' "
-                              f"({ds.info.input_dim}->{ds.info.target_dim})")
+    check_fits(run, cfg, ds)
     preds = [p["robot"] for p in predict_dataset(predictor, ds)]
-    scores = score(ds, preds)
-    result = EvalResult(str(run), name, split, ds.info.error_unit, scores,
-                        cfg.get("method", "moveint"), cfg.get("deviation", ""),
-                        data_file=ds.info.file, data_sha256=ds.info.sha256,
-                        unseen=_unseen(cfg, ds, [s.action for s in scores], data_dir, dataset, run))
+    result = result_for(run, cfg, ds, preds, data_dir, dataset)
     if save:
         save_result(result, run / f"eval_{split}")
     return result
+
+
+def check_fits(run: Path, cfg: dict, ds: InteractionDataset) -> None:
+    """Refuse a run whose model sizes do not fit ``ds`` (before anything is predicted)."""
+    dims = cfg.get("dims") or [cfg["model"]["input_dim"], cfg["model"]["target_dim"]]
+    if tuple(dims) != (ds.info.input_dim, ds.info.target_dim):
+        raise CheckpointError(f"{run}: model {dims[0]}->{dims[1]} does not fit '{ds.name}' "
+                              f"({ds.info.input_dim}->{ds.info.target_dim})")
+
+
+def result_for(run: Path, cfg: dict, ds: InteractionDataset, predictions: list[np.ndarray],
+               data_dir: str | os.PathLike | None = None, dataset: str | None = None) -> EvalResult:
+    """The ``EvalResult`` of a run's predicted target windows on ``ds`` (one per trajectory):
+    Table II scores, the data read, and the scored actions the run never trained on."""
+    scores = score(ds, predictions)
+    return EvalResult(str(run), ds.name, ds.split, ds.info.error_unit, scores,
+                      cfg.get("method", "moveint"), cfg.get("deviation", ""),
+                      data_file=ds.info.file, data_sha256=ds.info.sha256,
+                      unseen=_unseen(cfg, ds, [s.action for s in scores], data_dir, dataset, run))
 
 
 def _unseen(cfg: dict, ds: InteractionDataset, scored: list[str], data_dir: str | os.PathLike | None,
@@ -134,8 +150,7 @@ def format_table(result: EvalResult) -> str:
             lines.append(f"{left(s.action, n)}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
                          f"{s.windows:>9}")
     if result.unseen:
-        lines.append(f"note: the run had no training trajectory of {result.unseen}: those rows "
-                     "score actions the model never saw")
+        lines.append(result.unseen_note())
     if result.deviation:
         lines.append(f"deviation from the published setup: {result.deviation}")
     return "\n".join(lines)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any
 
 import numpy as np
 import torch
@@ -182,7 +183,7 @@ class GRUSequenceFunction(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, x: Tensor, h0: Tensor, weight_ih: Tensor, weight_hh: Tensor,
+    def forward(ctx: Any, x: Tensor, h0: Tensor, weight_ih: Tensor, weight_hh: Tensor,
                 bias_ih: Tensor, bias_hh: Tensor, backend: str) -> tuple[Tensor, Tensor]:
         gi = torch.addmm(bias_ih, x, weight_ih.t())  # (T, 3H)
         out, gates = _LOOPS[backend][0](_np(gi), _np(h0), _np(weight_hh), _np(bias_hh))
@@ -193,7 +194,7 @@ class GRUSequenceFunction(torch.autograd.Function):
 
     @staticmethod
     @once_differentiable
-    def backward(ctx, d_out: Tensor, d_hT: Tensor) -> tuple[Tensor | None, ...]:
+    def backward(ctx: Any, d_out: Tensor, d_hT: Tensor) -> tuple[Tensor | None, ...]:
         x, h0, w_ih, w_hh, out = ctx.saved_tensors
         dgi, dgh, dh0 = _LOOPS[ctx.backend][1](
             _np(d_out), _np(d_hT), _np(h0), _np(out), ctx.gates, _np(w_hh))
@@ -269,7 +270,7 @@ class FastGRU(nn.Module):
     """
 
     def __init__(self, input_size: int, hidden_size: int, backend: Backend = "auto",
-                 device: torch.device | str | None = None, dtype: torch.dtype | None = None):
+                 device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> None:
         super().__init__()
         kw = {"device": device, "dtype": dtype}
         self.input_size, self.hidden_size, self.backend = input_size, hidden_size, backend

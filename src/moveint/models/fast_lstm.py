@@ -32,6 +32,7 @@ Backends for the two loops (same scheme as ``fast_gru``):
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import torch
@@ -196,7 +197,7 @@ class LSTMSequenceFunction(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, x: Tensor, h0: Tensor, c0: Tensor, weight_ih: Tensor, weight_hh: Tensor,
+    def forward(ctx: Any, x: Tensor, h0: Tensor, c0: Tensor, weight_ih: Tensor, weight_hh: Tensor,
                 bias_ih: Tensor, bias_hh: Tensor, backend: str) -> tuple[Tensor, Tensor, Tensor]:
         gx = torch.addmm(bias_ih + bias_hh, x, weight_ih.t())  # (T, 4H)
         out, cell, acts = _LOOPS[backend][0](_np(gx), _np(h0), _np(c0), _np(weight_hh))
@@ -207,7 +208,7 @@ class LSTMSequenceFunction(torch.autograd.Function):
 
     @staticmethod
     @once_differentiable
-    def backward(ctx, d_out: Tensor, d_hT: Tensor, d_cT: Tensor) -> tuple[Tensor | None, ...]:
+    def backward(ctx: Any, d_out: Tensor, d_hT: Tensor, d_cT: Tensor) -> tuple[Tensor | None, ...]:
         x, h0, c0, w_ih, w_hh, out = ctx.saved_tensors
         dpre, dh0, dc0 = _LOOPS[ctx.backend][1](
             _np(d_out), _np(d_hT), _np(d_cT), _np(c0), ctx.cell, ctx.acts, _np(w_hh))
@@ -284,7 +285,7 @@ class FastLSTM(nn.Module):
     """
 
     def __init__(self, input_size: int, hidden_size: int, backend: Backend = "auto",
-                 device: torch.device | str | None = None, dtype: torch.dtype | None = None):
+                 device: torch.device | str | None = None, dtype: torch.dtype | None = None) -> None:
         super().__init__()
         kw = {"device": device, "dtype": dtype}
         self.input_size, self.hidden_size, self.backend = input_size, hidden_size, backend

@@ -21,7 +21,6 @@ synthetic          30 Hz       30 Hz           as NuiSI
 from __future__ import annotations
 
 import math
-import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -30,7 +29,7 @@ import numpy as np
 
 from moveint.datasets.base import DatasetInfo
 from moveint.datasets.retarget import PEPPER_JOINTS
-from moveint.errors import ConfigError, DataError, MoveintWarning
+from moveint.errors import ConfigError, DataError, MoveintWarning, warn
 
 # Pepper's right-arm joint limits (rad), in the order of PEPPER_JOINTS (Aldebaran/SoftBank
 # Pepper joint table): RShoulderPitch, RShoulderRoll, RElbowYaw, RElbowRoll.
@@ -213,9 +212,9 @@ def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndar
     bounds = np.abs(np.concatenate([lo, hi]))
     # 10 rad: more than a turn and a half (a UR arm's +-2 pi is real; degrees are >= 90 or so)
     if info.robot_units == "rad" and (far := bounds[np.isfinite(bounds)]).size and far.max() > 10:
-        warnings.warn(f"limits={limits!r}: bounds up to {far.max():g} for {info.name}, whose "
-                      "commands are radians (more than a turn and a half): degrees? Convert them "
-                      "with np.radians", MoveintWarning, stacklevel=3)
+        warn(f"limits={limits!r}: bounds up to {far.max():g} for {info.name}, whose "
+             "commands are radians (more than a turn and a half): degrees? Convert them "
+             "with np.radians", MoveintWarning)
     return lo, hi
 
 

@@ -16,7 +16,6 @@ from, so a stale export is detected.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import io
 import json
 import logging
@@ -27,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from moveint.datasets.download import sha256_of
 from moveint.errors import CheckpointError
 from moveint.runtime.conventions import parse_limits
 from moveint.runtime.weights import WEIGHTS, read_config
@@ -35,14 +35,6 @@ ONNX_FILE = "model.onnx"
 INPUTS = ("window", "h")
 OUTPUTS = ("command", "robot", "alpha", "components", "h_new")
 OPSET = 18
-
-
-def file_sha256(path: str | os.PathLike) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _need(module: str, pip_name: str) -> Any:
@@ -101,7 +93,7 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         raise CheckpointError(f"{run}: ONNX export failed ({type(exc).__name__}: {exc})") from exc
     finally:
         logger.setLevel(level)
-    meta = _metadata(cfg, info, mc, H, lims, file_sha256(run / WEIGHTS))
+    meta = _metadata(cfg, info, mc, H, lims, sha256_of(run / WEIGHTS))
     proto = onnx.load(str(tmp))
     onnx.helper.set_model_props(proto, meta)
     docs = _io_docs(info, mc, H, lims)
@@ -271,6 +263,6 @@ def check_onnx_for_run(step: OnnxStep, run_dir: str | os.PathLike, path: Path) -
         raise CheckpointError(f"{path}: exported for '{meta['moveint.dataset']}', but {run} is a "
                               f"'{cfg['dataset']}' run")
     want = meta.get("moveint.weights_sha256")
-    if want and (run / WEIGHTS).is_file() and file_sha256(run / WEIGHTS) != want:
+    if want and (run / WEIGHTS).is_file() and sha256_of(run / WEIGHTS) != want:
         raise CheckpointError(f"{path}: exported from other weights than {run / WEIGHTS} (stale "
                               f"export); re-run `moveint export {run} --format onnx`")

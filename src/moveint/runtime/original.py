@@ -30,9 +30,9 @@ import moveint
 from moveint import activations as acts
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
-from moveint.errors import CheckpointError, MoveintError, MoveintWarning
+from moveint.datasets.download import sha256_of
+from moveint.errors import CheckpointError, MoveintError, MoveintWarning, warn
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
-from moveint.runtime.export import file_sha256
 from moveint.training import checkpoint as ck
 
 # args.dataset of the original code (its dataset class names) -> our registry names
@@ -171,9 +171,9 @@ def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
                               "diverged or the file is damaged; every prediction would be NaN")
     big = max(peak, key=peak.__getitem__, default=None)
     if big is not None and peak[big] > 1e4:  # trained MoVEInts stay near 1
-        warnings.warn(f"{path}: weights up to {peak[big]:.3g} in '{big}': the "
-                      "file may be damaged (the legacy torch.save format has no checksum); check "
-                      "the imported run's scores", MoveintWarning, stacklevel=3)
+        warn(f"{path}: weights up to {peak[big]:.3g} in '{big}': the "
+             "file may be damaged (the legacy torch.save format has no checksum); check "
+             "the imported run's scores", MoveintWarning)
     return out
 
 
@@ -182,9 +182,9 @@ def _args(obj: dict[str, Any], path: Path) -> dict[str, Any]:
     if isinstance(args, argparse.Namespace):
         args = vars(args)
     elif args is not None and not isinstance(args, dict):
-        warnings.warn(f"{path}: 'args' is a {type(args).__name__}, not an argparse.Namespace or "
-                      "dict; it is ignored (give --dataset; sizes are read from the weights)",
-                      MoveintWarning, stacklevel=3)
+        warn(f"{path}: 'args' is a {type(args).__name__}, not an argparse.Namespace or "
+             "dict; it is ignored (give --dataset; sizes are read from the weights)",
+             MoveintWarning)
         return {}
     args = dict(args or {})
     for k in ("latent_dim", "num_components"):  # "3" from a hand-written config: coerce
@@ -221,9 +221,9 @@ def _activation(state: dict[str, torch.Tensor], args: dict[str, Any], path: Path
     learned = sorted(k for k, v in state.items() if v.ndim < 2 and (m := re.search(
         r"\.(\d+)\.weight$", k)) and int(m.group(1)) % 2 == 1)
     if "activation" not in args and not learned:
-        warnings.warn(f"{path}: args has no 'activation'; assuming LeakyReLU, the original code's "
-                      "default. If the model was trained with another one, predictions will be "
-                      "wrong: add args.activation to the file.", MoveintWarning, stacklevel=3)
+        warn(f"{path}: args has no 'activation'; assuming LeakyReLU, the original code's "
+             "default. If the model was trained with another one, predictions will be "
+             "wrong: add args.activation to the file.", MoveintWarning)
     name = str(args.get("activation", "LeakyReLU"))
     try:
         if learned:
@@ -352,7 +352,7 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
         "method": "moveint", "dataset": info.name, "dims": [cfg.input_dim, cfg.target_dim],
         "model": cfg.to_dict(), "data": registry.data_record(info),
         **_stats(dataset, data_dir),
-        "imported": {"file": str(path.resolve()), "sha256": file_sha256(path),
+        "imported": {"file": str(path.resolve()), "sha256": sha256_of(path),
                      "epoch": _jsonable(obj.get("epoch")),
                      "args": {k: _jsonable(v) for k, v in args.items()}},
         "versions": {"moveint": moveint.__version__, "torch": torch.__version__},

@@ -19,7 +19,6 @@ import dataclasses
 import json
 import math
 import os
-import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ import numpy as np
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
 from moveint.datasets.formats import MAX_POSITION
-from moveint.errors import CheckpointError, ConfigError, MoveintWarning
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning, warn
 from moveint.runtime.conventions import (
     SAME_RATE,
     ObservationError,
@@ -205,16 +204,6 @@ class PolicyOptions:
                 raise ConfigError(f"{name}={getattr(self, name)!r}: must be True or False")
 
 
-def _caller() -> int:
-    """``stacklevel`` of the first frame outside ``moveint.runtime``: a warning then points at
-    the user's ``step()`` / ``run()`` / ``from_run()`` call, whichever path led to it."""
-    here = os.path.dirname(__file__) + os.sep
-    frame, level = sys._getframe(2), 2  # 1 = the function calling warnings.warn
-    while frame is not None and frame.f_code.co_filename.startswith(here):
-        frame, level = frame.f_back, level + 1
-    return level
-
-
 def _same_limits(a: tuple[np.ndarray, np.ndarray] | None,
                  b: tuple[np.ndarray, np.ndarray] | None) -> bool:
     if a is None or b is None:
@@ -320,8 +309,8 @@ class ReactivePolicy:
         if observation_stats is not None and opts.check_convention:
             why = usable_stats(observation_stats, self.n_pos)
             if why is not None:  # say so now, not on frame 30 of the first interaction
-                warnings.warn(f"{info.name}: the run's observation_stats cannot be used ({why}); "
-                              "the convention check is off", ConventionWarning, stacklevel=_caller())
+                warn(f"{info.name}: the run's observation_stats cannot be used ({why}); "
+                     "the convention check is off", ConventionWarning)
                 self.observation_stats = None
         self.reset()
 
@@ -353,10 +342,10 @@ class ReactivePolicy:
                 warnings.simplefilter("ignore", MoveintWarning)
                 file_limits = parse_limits(json.loads(exported), info)
             if not _same_limits(policy.limits, file_limits):
-                warnings.warn(f"{onnx_path or run}: exported with limits {exported}, but "
-                              f"limits={opts.limits!r} was given: the policy clamps to the "
-                              "given ones (it post-processes robot[0], not the file's "
-                              "command)", MoveintWarning, stacklevel=2)
+                warn(f"{onnx_path or run}: exported with limits {exported}, but "
+                     f"limits={opts.limits!r} was given: the policy clamps to the "
+                     "given ones (it post-processes robot[0], not the file's "
+                     "command)", MoveintWarning)
         return policy
 
     # -- state ---------------------------------------------------------------------------------
@@ -508,11 +497,10 @@ class ReactivePolicy:
                     f"{self._stamp!r} s: a stale frame, dropped. If the clock stepped back, the "
                     f"window restarts after {STALE_FRAMES} such frames in a row")
             # the clock stepped back (several frames agree): a new time base from here
-            warnings.warn(f"{self.info.name}: stamps are {self._stamp - t:.4g} s before the "
-                          f"previous frame's {self._stamp!r} s for {STALE_FRAMES} frames: the "
-                          "clock stepped back, so the window restarts on this frame (reset() at "
-                          "the start of every interaction avoids this)", TimingWarning,
-                          stacklevel=_caller())
+            warn(f"{self.info.name}: stamps are {self._stamp - t:.4g} s before the "
+                 f"previous frame's {self._stamp!r} s for {STALE_FRAMES} frames: the "
+                 "clock stepped back, so the window restarts on this frame (reset() at "
+                 "the start of every interaction avoids this)", TimingWarning)
             self._stream.interrupt()
             self._stamp = t
             self._clock = t
@@ -559,7 +547,7 @@ class ReactivePolicy:
             f"{self.info.name}: frames are stamped {median:.4g} s apart (median of the first "
             f"{RATE_FRAMES}), but input_rate is {rate:g} Hz ({1 / rate:.4g} s): gaps and "
             f"velocities are counted at the wrong rate.{fix}")
-        warnings.warn(self.timing_note, TimingWarning, stacklevel=_caller())
+        warn(self.timing_note, TimingWarning)
 
     def _reject(self, msg: str) -> ObservationError:
         """Count the rejected frame as missing (its time slot stays) and return the error."""
@@ -689,8 +677,8 @@ class ReactivePolicy:
         note = convention_mismatch(frames, self.observation_stats, self.layout)  # type: ignore[arg-type]
         if note is not None:
             self.convention_note = f"{self.info.name}: {note}"
-            warnings.warn(self.convention_note + " (PolicyOptions(check_convention=False) "
-                          "silences this)", ConventionWarning, stacklevel=_caller())
+            warn(self.convention_note + " (PolicyOptions(check_convention=False) "
+                 "silences this)", ConventionWarning)
 
     def _consume(self, win: np.ndarray) -> None:
         """Run the model on one ready window (w F,) and keep the state and prediction."""
@@ -716,11 +704,11 @@ class ReactivePolicy:
             return False, False
         if prev is None and not self._warned_first and np.isfinite(self._max_delta).any():
             self._warned_first = True  # once per policy: the loop's first command
-            warnings.warn(f"{self.info.name}: max_delta limits each command's change from the "
-                          "previous one, but this first command has none: it is sent as "
-                          "predicted. Give the robot's pose: initial_command=... in from_run, "
-                          "or reset(command=pose) at the start of each interaction",
-                          MoveintWarning, stacklevel=_caller())
+            warn(f"{self.info.name}: max_delta limits each command's change from the "
+                 "previous one, but this first command has none: it is sent as "
+                 "predicted. Give the robot's pose: initial_command=... in from_run, "
+                 "or reset(command=pose) at the start of each interaction",
+                 MoveintWarning)
         cmd = np.empty(self.frame_dim)
         flags = post_command(raw, raw if prev is None else prev, prev is not None,
                              self.options.smoothing, self._max_delta, self._lo, self._hi, cmd)

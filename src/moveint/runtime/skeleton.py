@@ -75,7 +75,7 @@ class BodyFrame:
 
 
 _NOT_NUMBERS = frozenset({bool, np.bool_, str, bytes})
-_NESTED = frozenset({list, tuple})
+_NESTED = frozenset({list, tuple, np.ndarray})  # rows given as lists or arrays (a bool array too)
 
 
 def numbers(v: object) -> np.ndarray:
@@ -91,7 +91,7 @@ def numbers(v: object) -> np.ndarray:
         return np.ma.filled(v.astype(np.float64), np.nan)
     if isinstance(v, list | tuple):  # numpy turns [True, 0.1] into [1.0, 0.1]
         kinds = set(map(type, v))
-        if kinds & _NESTED:  # (joints, 3) as lists: look at the elements
+        if kinds & _NESTED:  # (joints, 3) as rows: look at the elements
             kinds = set(map(type, np.asarray(v, dtype=object).reshape(-1)))
         if kinds & _NOT_NUMBERS:
             raise TypeError(f"{v!r:.40} holds text or booleans, not numbers")

@@ -23,7 +23,6 @@ Run directory: ``config.json``, ``last.safetensors`` + ``state.pt`` (checkpoint 
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import os
@@ -37,6 +36,7 @@ import numpy as np
 import torch
 
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
+from moveint.datasets.download import sha256_of
 from moveint.datasets.windowing import num_windows
 from moveint.errors import CheckpointError, ConfigError, TrainingDivergedError
 from moveint.evaluation.measure import selection_error
@@ -366,22 +366,12 @@ def _locked(run: Path) -> Iterator[None]:
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def _trim_history(run: Path, stages: tuple[str, ...], done: int, epoch: int) -> None:
     """Drop history rows after the checkpoint (epochs that will be re-run on resume)."""
-    path = run / ck.HISTORY
-    if not path.exists():
-        return
-    keep = []
-    for line in path.read_text().splitlines():
-        row = json.loads(line)
+    def before(row: dict[str, Any]) -> bool:
         i = stages.index(row["stage"]) if row.get("stage") in stages else -1
-        if i < done or (i == done and row["epoch"] <= epoch):
-            keep.append(line)
-    path.write_text("".join(k + "\n" for k in keep))
+        return i < done or (i == done and row["epoch"] <= epoch)
+    ck.trim_history(run, before)
 
 
 def _check_same(saved: dict[str, Any], want: dict[str, Any], where: Path) -> None:
@@ -468,7 +458,9 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
     model.set_lstm_backend(tc.lstm_backend)
     done, last_epoch, opt_state = 0, -1, None
     if state is not None:
-        model.load_state_dict(ck.load_weights(run / ck.LAST))
+        # the state's own weights: last.safetensors may be ahead of it after a kill in between
+        # (older runs' states have no "model")
+        model.load_state_dict(state["model"] if "model" in state else ck.load_weights(run / ck.LAST))
         done, last_epoch, opt_state = state["done"], state["epoch"], state.get("optimizer")
         _trim_history(run, sc.stages, done, last_epoch)
 
@@ -530,13 +522,13 @@ def _import_hhi(model: Buetepage, run: Path, config: dict[str, Any], tc: Buetepa
     if bad:
         raise CheckpointError(f"{hhi}: its human side does not fit this model ({bad[:3]} ...)")
     model.load_state_dict(part, strict=False)
-    side["weights_sha256"] = _sha256(hhi / ck.BEST)
+    side["weights_sha256"] = sha256_of(hhi / ck.BEST)
     side["hhi_train_seconds"] = ck.load_json(hhi / ck.CONFIG).get("train_seconds")
     ck.save_weights(run / ck.LAST, model.state_dict())
     ck.save_json(run / ck.CONFIG, config)
     stages = tuple(side["stages"])
     ck.save_state(run / ck.STATE, {"done": stages.index("import_hhi") + 1, "epoch": -1,
-                                   "optimizer": {}, "finished": False})
+                                   "optimizer": {}, "finished": False, "model": model.state_dict()})
 
 
 class _TorchStage:
@@ -679,7 +671,8 @@ def _train_stage(model: Buetepage, name: str, index: int, sc: Scenario,
                 rows = []
                 ck.save_state(run / ck.STATE, {
                     "done": index + 1 if end else index, "epoch": -1 if end else epoch,
-                    "optimizer": {} if end else trainer.state_dict(), "finished": False})
+                    "optimizer": {} if end else trainer.state_dict(), "finished": False,
+                    "model": model.state_dict()})
             if bar is not None:
                 bar.set_postfix(loss=f"{row['loss']:.4g}", refresh=False)
                 bar.update(1)

@@ -5,7 +5,7 @@ Layout of a run directory::
     config.json          method, dataset, model and training configs, data file, versions
     model.safetensors    weights selected on the validation split (used by evaluate / runtime)
     last.safetensors     weights after the last finished epoch
-    state.pt             optimizer state, epoch, best validation score (for --resume)
+    state.pt             weights, optimizer state, epoch, best validation score (for --resume)
     history.jsonl        one line of loss terms and validation error per epoch
     tb/                  TensorBoard event files
 """
@@ -113,6 +113,16 @@ def save_npz(path: Path, arrays: dict[str, Any]) -> None:
         with open(tmp, "wb") as f:
             np.savez(f, **arrays)
     _atomic(Path(path), write)
+
+
+def trim_history(run: Path, keep: Callable[[dict[str, Any]], bool]) -> None:
+    """Keep only the ``history.jsonl`` rows ``keep`` accepts: on resume, the rows of epochs
+    written after the resume state (a kill while an epoch was being saved) are re-run."""
+    path = Path(run) / HISTORY
+    if not path.exists():
+        return
+    rows = [r for r in path.read_text().splitlines() if r and keep(json.loads(r))]
+    _atomic(path, lambda tmp: Path(tmp).write_text("".join(r + "\n" for r in rows)))
 
 
 def load_state(path: Path) -> dict[str, Any]:

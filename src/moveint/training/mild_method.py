@@ -44,6 +44,7 @@ import numpy as np
 import torch
 
 from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
+from moveint.datasets.download import sha256_of
 from moveint.datasets.registry import info as dataset_info
 from moveint.datasets.registry import name_of as dataset_name_of
 from moveint.datasets.registry import names as dataset_names
@@ -96,12 +97,6 @@ def stage_of(info: DatasetInfo) -> str:
                       f"stage is known for it; known: {', '.join(PUBLISHED_HHI)})")
 
 
-def _sha256(path: Path) -> str:
-    import hashlib
-
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
 def _hmm_arrays(hmms: list[HMM], epoch: int) -> dict[str, np.ndarray]:
     return {**M.stack_hmms(hmms), "epoch": np.array(epoch)}
 
@@ -130,11 +125,7 @@ class _Run:
             ck.save_json(self.run / ck.CONFIG, config)
             (self.run / ck.HISTORY).unlink(missing_ok=True)
         elif self.state is not None:  # drop rows of an epoch that was cut short
-            path = self.run / ck.HISTORY
-            if path.exists():
-                rows = [r for r in path.read_text().splitlines()
-                        if r and json.loads(r)["epoch"] <= self.state["epoch"]]
-                path.write_text("".join(r + "\n" for r in rows))
+            ck.trim_history(self.run, lambda row: row["epoch"] <= self.state["epoch"])
 
     def save_epoch(self, epoch: int, finished: bool, net: M.MILD, opt: torch.optim.Optimizer,
                    hmms: list[HMM], row: dict[str, Any]) -> None:
@@ -290,8 +281,8 @@ def _human_model(hhi_run: Path, hhi_dataset: str, tr: MILDTrain
     weights = ck.load_weights(hhi_run / ck.BEST)
     hmms = M.unstack_hmms(load_npz(hhi_run / HMM_FILE))
     source = {"run": str(hhi_run.resolve()), "dataset": hhi_dataset, "seed": seed,
-              "epochs": epochs, "model_sha256": _sha256(hhi_run / ck.BEST),
-              "hmm_sha256": _sha256(hhi_run / HMM_FILE)}
+              "epochs": epochs, "model_sha256": sha256_of(hhi_run / ck.BEST),
+              "hmm_sha256": sha256_of(hhi_run / HMM_FILE)}
     return cfg, weights, hmms, source
 
 

@@ -13,7 +13,6 @@ import json
 import math
 import os
 import time
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -31,7 +30,7 @@ from moveint.datasets import (
     split_validation,
     uncovered_actions,
 )
-from moveint.errors import CheckpointError, ConfigError, MoveintWarning, TrainingDivergedError
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning, TrainingDivergedError, warn
 from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
@@ -138,9 +137,8 @@ def matching_weights(net: MoVEInt, source: Path) -> dict[str, torch.Tensor]:
               ("activation", "head_activation", "decoder_output_activation") if k in theirs
               and not same(k)]
     if differ:
-        warnings.warn(f"{source}: its weights were trained with {'; '.join(differ)} (this model); "
-                      "they are copied anyway, but start from a different function", MoveintWarning,
-                      stacklevel=2)
+        warn(f"{source}: its weights were trained with {'; '.join(differ)} (this model); "
+             "they are copied anyway, but start from a different function", MoveintWarning)
     weights = ck.load_weights(source / ck.BEST)
     own = net.state_dict()
     taken = [k for k, v in weights.items() if k in own and own[k].shape == v.shape]
@@ -234,17 +232,17 @@ def _warn_about_data(ds: InteractionDataset, val: InteractionDataset, fraction: 
     trajectory, validation trajectories for model selection."""
     longest = max(ds, key=lambda t: t.length)
     if longest.length > LONG_TRAJECTORY:  # one optimizer step holds every window of a trajectory
-        warnings.warn(f"'{ds.name}': training trajectory {longest.index} has {longest.length} "
-                      f"frames; a step keeps all its windows' activations (about 12 kB each: "
-                      f"~{longest.length * 12e-6:.1f} GB here). Cut long recordings into single "
-                      "interactions (as the published datasets are) if memory runs out",
-                      MoveintWarning, stacklevel=3)
+        warn(f"'{ds.name}': training trajectory {longest.index} has {longest.length} "
+             f"frames; a step keeps all its windows' activations (about 12 kB each: "
+             f"~{longest.length * 12e-6:.1f} GB here). Cut long recordings into single "
+             "interactions (as the published datasets are) if memory runs out",
+             MoveintWarning)
     counts = np.bincount(ds.actions, minlength=len(ds.info.action_names))
     absent = [n for n, c in zip(ds.info.action_names, counts, strict=True) if c == 0]
     if absent:
-        warnings.warn(f"'{ds.name}': no training trajectory of {absent}; the model never sees "
-                      "those actions, and their test scores say so (evaluate notes them)",
-                      MoveintWarning, stacklevel=3)
+        warn(f"'{ds.name}': no training trajectory of {absent}; the model never sees "
+             "those actions, and their test scores say so (evaluate notes them)",
+             MoveintWarning)
     if fraction > 0:
         _warn_thin_validation(ds, val, fraction)
 
@@ -256,9 +254,9 @@ def _warn_thin_validation(ds: InteractionDataset, val: InteractionDataset, fract
         return
     what = ("no trajectory at all: no model selection, the last epoch is kept" if not len(val)
             else f"none of {missing}: the checkpoint is selected on the other actions only")
-    warnings.warn(f"'{ds.name}': val_fraction {fraction} holds out {what} ({hold_out_rule(ds)}). "
-                  "Record more demonstrations, or pass --val-fraction 0 to train on all of them "
-                  "knowingly.", MoveintWarning, stacklevel=4)
+    warn(f"'{ds.name}': val_fraction {fraction} holds out {what} ({hold_out_rule(ds)}). "
+         "Record more demonstrations, or pass --val-fraction 0 to train on all of them "
+         "knowingly.", MoveintWarning)
 
 
 def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
@@ -362,7 +360,10 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     start, best, best_epoch, stale = 0, math.inf, -1, 0
     if (run / ck.STATE).exists():
         state = ck.load_state(run / ck.STATE)
-        net.load_state_dict(ck.load_weights(run / ck.LAST))
+        # the weights of the state's epoch (last.safetensors may be one epoch ahead of it when
+        # a kill came while the epoch was saved; older runs' states have no "model")
+        net.load_state_dict(state["model"] if "model" in state else ck.load_weights(run / ck.LAST))
+        ck.trim_history(run, lambda row: row["epoch"] <= state["epoch"])
         opt.load_state_dict(state["optimizer"])
         if ema is not None:
             ema.load_state_dict(state["ema"])
@@ -415,6 +416,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                 f.write(json.dumps(row) + "\n")
             ck.save_weights(run / ck.LAST, net.state_dict(), {"epoch": str(epoch)})
             ck.save_state(run / ck.STATE, {"optimizer": opt.state_dict(), "epoch": epoch,
+                                           "model": net.state_dict(),
                                            "ema": None if ema is None else ema.state_dict(),
                                            "best": best, "best_epoch": best_epoch,
                                            "stale": stale, "finished": finished})

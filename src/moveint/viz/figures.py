@@ -11,6 +11,7 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -127,7 +128,7 @@ def set_equal_3d(ax, points: np.ndarray, margin: float = 0.03, min_span: float =
     ax.set_box_aspect(tuple(span), zoom=zoom)
 
 
-def _arm(ax, pose: np.ndarray, chains: list[list[int]], color, **kw):  # noqa: ANN001, ANN202
+def _arm(ax, pose: np.ndarray, chains: list[list[int]], color, **kw: Any):  # noqa: ANN001, ANN202
     lines = []
     for chain in chains:
         p = pose[chain]

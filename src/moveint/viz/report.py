@@ -22,7 +22,7 @@ from PIL import Image
 import moveint
 from moveint.datasets import InteractionDataset, registry
 from moveint.errors import MoveintError
-from moveint.evaluation.evaluate import EvalResult, score
+from moveint.evaluation.evaluate import EvalResult, check_fits, result_for
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, summarise
 from moveint.training import checkpoint as ck
@@ -92,12 +92,10 @@ def analyse_run(run: str | os.PathLike, split: str = "test",
     if key not in cache:
         cache[key] = load_split(cfg, split, data_dir, source)
     ds: InteractionDataset = cache[key]
+    check_fits(run, cfg, ds)
     outs = [predictor.predict_trajectory(t, ds.info) for t in ds]
     method = str(cfg.get("method", "moveint"))
-    result = EvalResult(str(run), ds.name, split, ds.info.error_unit,
-                        score(ds, [o["robot"] for o in outs]), method,
-                        deviation=str(cfg.get("deviation", "")), data_file=ds.info.file,
-                        data_sha256=ds.info.sha256)
+    result = result_for(run, cfg, ds, [o["robot"] for o in outs], data_dir, source)
     rep = RunReport(run, cfg, result)
     try:
         rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
@@ -171,7 +169,7 @@ def _run_table(r: EvalResult) -> str:
         rows.append([*cells, _td(_pm(s.mean, s.std), _cls(s.mean, ref)),
                      _td(_pm(*p) if p else "–"), _td(_ratio(s.mean, ref))])
     dev = f"{r.method} deviates from the published setup: {r.deviation}" if r.deviation else ""
-    return _table(head, rows, note) + _note(dev)
+    return _table(head, rows, note) + _note(r.unseen_note()) + _note(dev)
 
 
 def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
