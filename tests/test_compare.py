@@ -110,3 +110,48 @@ def test_compare_says_when_model_selection_had_no_validation_split(tmp_path, cap
                      "--epochs", "1", "--out", str(tmp_path / "runs"), "--jobs", "1"]) == 0
     assert "moveint-seed0: the validation split was empty, so the last epoch was kept" in \
         capsys.readouterr().out
+
+
+def test_an_interrupted_compare_says_to_run_the_same_command_again(tmp_path, monkeypatch, capsys):
+    import moveint.evaluation.compare as cmp
+
+    def stopped(*a: object, **k: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cmp, "compare", stopped)
+    assert main(["compare", "--dataset", "synthetic", "--methods", "mild", "--seeds", "0",
+                 "--out", str(tmp_path)]) == 130
+    err = capsys.readouterr().err
+    assert "run the same command again to continue" in err and "train --resume" not in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["compare", "--methods", "mild", "--seeds", "0", "0"], r"\[0\] given more than once"),
+    (["compare", "--methods", "buetepage", "--seeds", "0", "--epochs", "0"],
+     "--epochs 0: must be a whole number >= 1"),
+    (["reproduce", "--seeds", "-1"], r"\[-1\] must be whole numbers >= 0"),
+    (["cross-validate", "--seeds", "0", "0"], "given more than once"),
+    (["train", "--seed", "-1"], "TrainConfig.seed = -1: must be a whole number >= 0"),
+    (["cross-validate", "--against", "{out}"], "is --out itself: the setting would be compared"),
+])
+def test_impossible_seeds_and_epochs_are_refused_before_a_run_is_written(tmp_path, capsys, argv,
+                                                                          message):
+    import re
+
+    out = tmp_path / "runs"
+    argv = [a.format(out=out) for a in argv]
+    assert main([*argv, "--dataset", "synthetic", "--out", str(out)]) == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_small_errors_of_own_data_are_not_printed_as_zero():
+    from moveint.evaluation.columns import num, pm
+    from moveint.evaluation.reproduce import SeedSummary, format_summary
+
+    assert pm(0.050, 0.003) == "0.050 ± 0.003" and num(0.0123) == "0.012"  # Table II's form
+    assert pm(8.3e-05, 2.1e-04) == "8.3e-05 ± 0.00021" and num(0.0) == "0.000"
+    rows = [SeedSummary("reach", 8.3e-05, 2.1e-05, [6.2e-05, 1.04e-04], None, None)]
+    text = format_summary("my-demos", "rad^2", [0, 1], rows)
+    assert "8.3e-05 ± 2.1e-05" in text and "6.2e-05 0.000104" in text and "0.000 " not in text
+

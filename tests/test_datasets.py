@@ -163,6 +163,11 @@ def test_missing_file_says_where_and_how(tmp_path, monkeypatch):
     msg = str(err.value)
     assert str(tmp_path / "buetepage_hr" / "traj_data.npz") in msg
     assert "moveint data download buetepage-yumi" in msg
+    deep = tmp_path / "buetepage_hr"  # --data-dir one folder too deep
+    deep.mkdir()
+    (deep / "traj_data.npz").write_bytes(b"")
+    with pytest.raises(DataNotFoundError, match=f"pass --data-dir {tmp_path} "):
+        mds.load("buetepage-yumi", "train", deep)
 
 
 def test_unknown_name_suggests_closest():

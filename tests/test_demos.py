@@ -434,7 +434,10 @@ def test_robot_units_are_converted_or_questioned_like_the_humans(tmp_path):
     with pytest.warns(MoveintWarning, match=r"robot angle is .* rad \(more than a full turn\).*'deg'") as rec:
         save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], **kw)
     assert rec[0].filename == __file__
-    for spelled in ("deg", "Degs", "degrees"):
+    with pytest.warns(MoveintWarning, match=r"robot_units='furlongs' is not one of rad, deg; .*"
+                                            r"stored as given, unconverted"):
+        save_demos(tmp_path / "f.npz", "ff", joints, joints[:1], robot_units="furlongs", **kw)
+    for spelled in ("deg", "Degs", "degrees", "°"):
         path = save_demos(tmp_path / "j.npz", "jj", joints, joints[:1], robot_units=spelled, **kw)
         ds = load(str(path), "train")
         np.testing.assert_allclose(ds[0].robot, np.radians(joints[0][1]), rtol=1e-12)

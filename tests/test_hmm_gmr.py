@@ -281,3 +281,21 @@ def test_a_finished_run_is_reused_whatever_epochs_says(tmp_path):
     assert (run / ck.CONFIG).stat().st_mtime_ns == before
     with pytest.raises(ck.CheckpointError, match="seed 0 \\(run\\) vs 1"):
         check_reusable(run, 1, 400, {}, "hmm-gmr")
+
+
+def test_a_damaged_or_missing_model_file_says_what_to_do(tmp_path):
+    from test_demos import _save
+
+    from moveint.training.hmm_gmr_method import HMM_FILE, fit_hmm_gmr
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))
+    run = fit_hmm_gmr(path, tmp_path / "r", states=[2], shrinkage=[1.0], progress=False)
+    data = (run / HMM_FILE).read_bytes()
+    (run / HMM_FILE).write_bytes(data[: len(data) // 2])  # an incomplete copy
+    with pytest.raises(CheckpointError, match=r"hmm.npz: damaged, it cannot be read .*Copy the run "
+                                              r"directory again, or train the run again"):
+        evaluate(run, save=False)
+    (run / HMM_FILE).unlink()
+    with pytest.raises(CheckpointError, match=r"hmm.npz: not found.*re-run the `moveint compare`"):
+        evaluate(run, save=False)
+

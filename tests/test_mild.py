@@ -202,6 +202,8 @@ def test_resumed_run_reproduces_an_uninterrupted_one_with_the_same_seed(tmp_path
         mm.fit_mild("synthetic", tmp_path / "cut", **kw)
     monkeypatch.setattr(M, "fit_hmm", real)
     assert ck.load_state(tmp_path / "cut" / ck.STATE)["epoch"] == 1
+    note = ck.unfinished_note(tmp_path / "cut")  # evaluate says the run is not the configured one
+    assert note and "stopped before its last epoch" in note and "`moveint compare`" in note
     with pytest.raises(Exception, match="resume"):
         mm.fit_mild("synthetic", tmp_path / "cut", **kw, resume=False)
     mm.fit_mild("synthetic", tmp_path / "cut", **kw)  # resumed in a fresh model: same result

@@ -84,6 +84,18 @@ def test_a_kill_while_the_epoch_is_being_saved_resumes_to_the_same_weights(tmp_p
     assert [r["epoch"] for r in rows] == [0, 1, 2]
 
 
+def test_a_damaged_weights_file_is_named_with_the_fix(tmp_path):
+    from moveint.runtime import ReactivePolicy
+
+    run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    (run / ck.BEST).write_bytes((run / ck.BEST).read_bytes()[:100])  # a cut-short copy
+    for use in (lambda: evaluate(run, save=False), lambda: ReactivePolicy.from_run(run, "numpy")):
+        with pytest.raises(CheckpointError, match=r"model.safetensors: damaged, it cannot be read "
+                                                  r"\(.*header.*\).*Copy the run directory again"):
+            use()
+
+
 def test_validation_split_excludes_test_and_is_recorded(tmp_path):
     run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1),
                 progress=False, tensorboard=False)

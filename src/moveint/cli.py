@@ -217,6 +217,9 @@ def _cross_validate(args: argparse.Namespace) -> None:
     from moveint.training import TrainConfig
     from moveint.training import checkpoint as ck
 
+    if args.against and Path(args.against).resolve() == Path(args.out).resolve():
+        raise ConfigError(f"--against {args.against} is --out itself: the setting would be compared "
+                          "with itself; give the reference runs their own directory")
     default = TrainConfig(epochs=args.epochs, device=args.device)
     study = {k: v for k, v in (("lr", args.lr), ("weight_decay", args.weight_decay),
                                ("lr_schedule", args.lr_schedule), ("ema_decay", args.ema_decay),
@@ -293,7 +296,9 @@ def build_parser() -> argparse.ArgumentParser:
     fc.add_argument("--data-dir", default=None, help=argparse.SUPPRESS)
     fc.set_defaults(func=_data_from_csv)
 
-    tr = sub.add_parser("train", parents=[data_dir], help="train MoVEInt on a dataset")
+    tr = sub.add_parser("train", parents=[data_dir], help="train MoVEInt on a dataset",
+                        description="Train MoVEInt on a dataset. The baselines (MILD, Bütepage "
+                        "et al., HMM-GMR) are trained by `moveint compare --methods NAME ...`.")
     tr.add_argument("--dataset", help=DATASET_HELP)
     tr.add_argument("--out", help="new run directory")
     tr.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
@@ -403,6 +408,10 @@ def main(argv: list[str] | None = None) -> int:
         run = getattr(args, "resume", None) or getattr(args, "out", None)
         if args.func is _train and run:
             print(f"moveint: interrupted; resume with `moveint train --resume {run}`", file=sys.stderr)
+        elif args.func in (_compare, _reproduce, _cross_validate):
+            print("moveint: interrupted; run the same command again to continue: finished runs "
+                  "are re-used and a stopped one continues from its last saved epoch",
+                  file=sys.stderr)
         else:
             print("moveint: interrupted; a training run resumes with `moveint train --resume "
                   "RUN_DIR`", file=sys.stderr)

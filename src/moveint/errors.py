@@ -53,6 +53,13 @@ class DataChangedWarning(MoveintWarning):
     """The data file read is not byte for byte the one a run was trained on."""
 
 
+def damaged_run_file(path: object, exc: BaseException) -> CheckpointError:
+    """The error for a run's weights or arrays file that exists but cannot be read."""
+    return CheckpointError(f"{path}: damaged, it cannot be read ({exc}); an incomplete copy or a "
+                           "full disk leaves this. Copy the run directory again, or train the run "
+                           "again into a new --out")
+
+
 def warn(message: str, category: type[Warning]) -> None:
     """``warnings.warn`` pointed at the first frame outside moveint: the user's own call,
     whichever path inside the package led here (a fixed ``stacklevel`` is right for one path only)."""

@@ -125,7 +125,7 @@ def _check_meta(meta: dict, where: str) -> None:
 HUMAN_SCALE = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 ANGLE_SCALE = {"rad": 1.0, "deg": math.pi / 180}  # a joint robot's angles -> radians
 _UNIT_NAMES = {"meter": "m", "metre": "m", "centimeter": "cm", "centimetre": "cm",
-               "millimeter": "mm", "millimetre": "mm", "degree": "deg", "radian": "rad"}
+               "millimeter": "mm", "millimetre": "mm", "degree": "deg", "radian": "rad", "°": "deg"}
 
 
 def _unit(name: str) -> str:
@@ -174,6 +174,10 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
         raise DataError(f"{path}: robot_units={robot_units!r} for a cartesian robot; its points "
                         f"must be one of {', '.join(HUMAN_SCALE)} (stored in metres)")
     r_scale, r_given = r_scales.get(robot_units, 1.0), robot_units
+    if robot_units not in r_scales:  # e.g. a prismatic axis in m: kept, but not checked
+        warn(f"{path}: robot_units={robot_units!r} is not one of {', '.join(r_scales)}; the robot "
+             "values are stored as given, unconverted and without the degrees check",
+             MoveintWarning)
     if robot_units in r_scales:
         robot_units = "m" if robot_kind == "cartesian" else "rad"
     if human_units not in HUMAN_SCALE:

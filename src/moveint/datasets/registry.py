@@ -333,7 +333,16 @@ def is_present(name: str, data_dir: str | os.PathLike | None = None) -> bool:
 
 def _missing(name: str, data_dir: str | os.PathLike | None) -> DataNotFoundError:
     spec = get_spec(name)
-    looked = "\n".join(f"  {d / spec.info.file}" for d in search_dirs(data_dir))
+    dirs = search_dirs(data_dir)
+    looked = "\n".join(f"  {d / spec.info.file}" for d in dirs)
+    # --data-dir DATA/nuisi instead of DATA: the file is there, one folder too deep
+    rel = Path(spec.info.file)
+    deep = next((d for d in dirs if (d / rel.name).is_file() and d.name == rel.parent.name), None)
+    if deep is not None:
+        return DataNotFoundError(
+            f"dataset '{name}': {deep / rel.name} is there, but the data directory is the folder "
+            f"that holds '{rel.parent}/': pass --data-dir {deep.parent} (or set "
+            f"MOVEINT_DATA_DIR={deep.parent}).")
     return DataNotFoundError(
         f"dataset '{name}': file '{spec.info.file}' not found. Looked in:\n{looked}\n"
         f"Fix: `moveint data download {name}` (stores it in {download_dir(data_dir)}), or "

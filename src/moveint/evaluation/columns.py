@@ -3,6 +3,7 @@ cells and combining marks none, so ``str.ljust`` / ``f"{s:<20}"`` would misalign
 
 from __future__ import annotations
 
+import math
 import unicodedata
 from collections.abc import Iterable
 
@@ -24,3 +25,19 @@ def right(text: str, width: int) -> str:
 def label_width(names: Iterable[str], minimum: int = 20) -> int:
     """Width of a first column that holds every name with two cells to spare."""
     return max([minimum, *(cells(n) + 2 for n in names)])
+
+
+def num(v: float, like: float | None = None) -> str:
+    """A score as tables print it: 3 decimals (Table II's form), or 3 significant digits when
+    the value it goes with (``like``, e.g. the row's mean; default ``v``) is below 0.01, where 3
+    decimals would print an own dataset's small errors as 0.000."""
+    ref = abs(v if like is None else like)
+    if not math.isfinite(v) or ref >= 0.01 or ref == 0:
+        return f"{v:.3f}"
+    return f"{v:.3g}"
+
+
+def pm(mean: float, std: float) -> str:
+    """``mean ± std`` with ``num``: the std takes the mean's form."""
+    return f"{num(mean)} ± {num(std, mean)}"
+

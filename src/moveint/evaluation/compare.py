@@ -14,7 +14,7 @@ from pathlib import Path
 
 from moveint.datasets import info as dataset_info
 from moveint.errors import ConfigError, MoveintError
-from moveint.evaluation.columns import label_width, left, right
+from moveint.evaluation.columns import label_width, left, pm, right
 from moveint.evaluation.paper import DEFAULT_METHODS, PAPER_NAMES, paper_value
 from moveint.evaluation.reproduce import SeedSummary, reproduce
 from moveint.training.methods import method_names
@@ -110,7 +110,7 @@ def _epochs(c: Comparison) -> str:
 
 
 def _cell(r: SeedSummary) -> str:
-    return f"{r.mean:.3f} ± {r.std:.3f}"
+    return pm(r.mean, r.std)
 
 
 def _paper_value(c: Comparison, action: str, method: str) -> tuple[float, float] | None:
@@ -188,7 +188,7 @@ def format_latex(c: Comparison) -> str:
         best = min(ms, key=lambda m: c.rows[m][i].mean)
         cells = []
         for m in ms:
-            txt = f"{c.rows[m][i].mean:.3f} $\\pm$ {c.rows[m][i].std:.3f}"
+            txt = pm(c.rows[m][i].mean, c.rows[m][i].std).replace("±", "$\\pm$")
             cells.append(rf"\textbf{{{txt}}}" if m == best else txt)
         unit = "cm" if "x100" in c.unit else "rad"  # the paper's row labels
         first = rf"\multirow{{{len(actions)}}}{{*}}{{{_tex(c.dataset)} ({unit})}}" if i == 0 else ""

@@ -25,7 +25,7 @@ from moveint.evaluation.columns import label_width, right
 from moveint.evaluation.evaluate import score
 from moveint.evaluation.measure import ActionScore
 from moveint.models.moveint import MoVEIntConfig
-from moveint.training.methods import load_predictor, predict_dataset
+from moveint.training.methods import check_plan, load_predictor, predict_dataset
 from moveint.training.parallel import run_calls
 from moveint.training.trainer import TrainConfig, train
 
@@ -64,6 +64,8 @@ def cross_validate(dataset: str, out_root: str | os.PathLike, *,
                    progress: bool = False, jobs: int = 1) -> list[FoldResult]:
     """Train one setting per (fold, seed) under ``out_root`` (finished runs are re-used), ``jobs``
     runs at a time, and score each on its held-out fold."""
+    check_plan(list(seeds))
+    check_plan(list(folds), what="--folds")  # fold f holds out with seed 100 + f
     ds = load(dataset, "train", data_dir)
     config = config or TrainConfig()
     splits = {fold: held_out_fold(ds, fold, fraction) for fold in folds}

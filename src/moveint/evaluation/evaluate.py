@@ -13,7 +13,7 @@ import numpy as np
 
 from moveint.datasets import InteractionDataset, load_for_run
 from moveint.errors import CheckpointError, MoveintWarning
-from moveint.evaluation.columns import label_width, left
+from moveint.evaluation.columns import label_width, left, num
 from moveint.evaluation.measure import ActionScore, pool_by_action, trajectory_errors
 from moveint.evaluation.paper import paper_note, paper_value, published_sha256
 from moveint.training import checkpoint as ck
@@ -137,7 +137,7 @@ def format_table(result: EvalResult) -> str:
     n = label_width(s.action for s in result.scores)
     if note or not any(paper_value(result.dataset, s.action, result.method) for s in result.scores):
         lines.append(f"{left('action', n)}{'ours mean ± std':>22}{'windows':>9}")
-        lines += [f"{left(s.action, n)}{s.mean:>12.3f} ± {s.std:<7.3f}{s.windows:>9}"
+        lines += [f"{left(s.action, n)}{num(s.mean):>12} ± {num(s.std, s.mean):<7}{s.windows:>9}"
                   for s in result.scores]
         if note:
             lines.append(note)
@@ -147,8 +147,8 @@ def format_table(result: EvalResult) -> str:
             p = paper_value(result.dataset, s.action, result.method)
             paper = f"{p[0]:.3f} ± {p[1]:.3f}" if p else "-"
             ratio = f"{s.mean / p[0]:.2f}" if p else "-"
-            lines.append(f"{left(s.action, n)}{s.mean:>12.3f} ± {s.std:<7.3f}{paper:>20}{ratio:>8}"
-                         f"{s.windows:>9}")
+            lines.append(f"{left(s.action, n)}{num(s.mean):>12} ± {num(s.std, s.mean):<7}{paper:>20}"
+                         f"{ratio:>8}{s.windows:>9}")
     if result.unseen:
         lines.append(result.unseen_note())
     if result.deviation:

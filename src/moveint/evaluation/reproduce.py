@@ -11,11 +11,11 @@ from typing import Any
 import numpy as np
 
 from moveint.datasets import name_of
-from moveint.evaluation.columns import label_width, left
+from moveint.evaluation.columns import label_width, left, num
 from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
-from moveint.training.methods import get_method
+from moveint.training.methods import check_plan, get_method
 from moveint.training.parallel import run_calls
 
 
@@ -61,6 +61,7 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
                 data_dir: str | os.PathLike | None = None, jobs: int = 1, method: str = "moveint",
                 log: Callable[[str], None] = print, **kw: Any) -> list[Path]:
     """Train (or resume) every seed's run of ``method``; finished runs are re-used."""
+    check_plan(seeds, epochs)
     runs = [run_dir_for(root, dataset, s, method) for s in seeds]
     todo = []
     dd = None if data_dir is None else str(data_dir)
@@ -110,8 +111,8 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
     n = label_width(r.action for r in rows)
     if all(r.paper is None and r.original is None for r in rows):  # own data, synthetic
         lines = [head, f"{left('action', n)}{'ours':>18}   per seed"]
-        lines += [f"{left(r.action, n)}{r.mean:>9.3f} ± {r.std:<6.3f}   "
-                  + " ".join(f"{v:.3f}" for v in r.per_seed) for r in rows]
+        lines += [f"{left(r.action, n)}{num(r.mean):>9} ± {num(r.std, r.mean):<6}   "
+                  + " ".join(num(v, r.mean) for v in r.per_seed) for r in rows]
         return "\n".join([*lines, note] if note else lines)
     lines = [head, f"{left('action', n)}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
                    f"{'orig. code':>12}{'ours/orig':>11}   per seed"]
@@ -120,8 +121,8 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
         ratio = f"{r.mean / r.paper:.2f}" if r.paper else "-"
         orig = f"{r.original:.3f}" if r.original is not None else "-"
         oratio = f"{r.mean / r.original:.2f}" if r.original else "-"
-        seeds_s = " ".join(f"{v:.3f}" for v in r.per_seed)
-        lines.append(f"{left(r.action, n)}{r.mean:>9.3f} ± {r.std:<6.3f}{paper:>9}{ratio:>12}"
+        seeds_s = " ".join(num(v, r.mean) for v in r.per_seed)
+        lines.append(f"{left(r.action, n)}{num(r.mean):>9} ± {num(r.std, r.mean):<6}{paper:>9}{ratio:>12}"
                      f"{orig:>12}{oratio:>11}   {seeds_s}")
     if note:
         lines.append(note)

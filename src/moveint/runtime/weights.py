@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from moveint import activations as acts
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, damaged_run_file
 
 CONFIG = "config.json"
 WEIGHTS = "model.safetensors"
@@ -114,6 +114,7 @@ def policy_weights(state: dict[str, np.ndarray], model_cfg: dict[str, Any],
 def load_policy_weights(run_dir: str | os.PathLike, weights: str = WEIGHTS
                         ) -> tuple[PolicyWeights, dict[str, Any]]:
     """(weights, config) of a run directory, read with safetensors' numpy API."""
+    from safetensors import SafetensorError
     from safetensors.numpy import load_file
 
     cfg = read_config(run_dir)
@@ -121,4 +122,8 @@ def load_policy_weights(run_dir: str | os.PathLike, weights: str = WEIGHTS
     if not path.is_file():
         raise CheckpointError(f"{path}: weights not found; finish or resume the run (`moveint "
                               "train --resume RUN_DIR`) or import one (`moveint import-checkpoint`)")
-    return policy_weights(load_file(str(path)), cfg["model"], str(path)), cfg
+    try:
+        arrays = load_file(str(path))
+    except SafetensorError as exc:
+        raise damaged_run_file(path, exc) from exc
+    return policy_weights(arrays, cfg["model"], str(path)), cfg

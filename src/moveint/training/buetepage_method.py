@@ -54,7 +54,7 @@ from moveint.models.buetepage import (
 )
 from moveint.models.config import JsonConfig
 from moveint.training import checkpoint as ck
-from moveint.training.methods import Method, register, require_every_action
+from moveint.training.methods import Method, check_plan, register, require_every_action
 from moveint.training.trainer import epoch_bar
 
 try:
@@ -99,6 +99,9 @@ class BuetepageTrainConfig(JsonConfig):
     # same math, ~3x faster). False: autograd + torch.optim.AdamW everywhere (reference path).
     fast: bool = True
     checkpoint_every: int = 10  # epochs; and always at the end of a stage
+
+    def __post_init__(self) -> None:
+        check_plan([self.seed], self.epochs, "seed")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -690,8 +693,8 @@ def load_model(run_dir: str | os.PathLike, weights: str = ck.BEST) -> tuple[Buet
     """Rebuild the model of a Bütepage run directory from its config and final weights."""
     run = Path(run_dir)
     if weights == ck.BEST and not (run / ck.BEST).exists() and (run / ck.CONFIG).exists():
-        raise CheckpointError(f"{run}: training has not finished (no {ck.BEST}); resume it with "
-                              f"fit(..., resume=True)")
+        raise CheckpointError(f"{run}: training has not finished (no {ck.BEST}); "
+                              f"{ck.resume_hint(run)}")
     model, cfg = ck.load_run(run, METHOD, lambda m: Buetepage(BuetepageConfig.from_dict(m)),
                              weights)
     for p in model.parameters():

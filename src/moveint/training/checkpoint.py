@@ -20,10 +20,11 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import torch
+from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from moveint.datasets.registry import data_change
-from moveint.errors import CheckpointError
+from moveint.errors import CheckpointError, DataError, UnsafeFileError, damaged_run_file
 
 CONFIG = "config.json"
 BEST = "model.safetensors"
@@ -70,12 +71,42 @@ def save_weights(path: Path, state: dict[str, torch.Tensor], meta: dict[str, str
     _atomic(Path(path), lambda tmp: save_file(tensors, tmp, metadata=meta))
 
 
+def resume_hint(run: str | os.PathLike) -> str:
+    """How to continue a stopped run: MoVEInt runs by ``train --resume``; the baselines' runs are
+    made by ``compare`` / ``reproduce``, which continue them when given the same command."""
+    run = Path(run)
+    cfg = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
+    if cfg.get("method", "moveint") == "moveint":
+        return f"resume it with `moveint train --resume {run}`"
+    return ("re-run the `moveint compare` (or `reproduce`) command that trained it: finished runs "
+            "are re-used and a stopped one continues from its last saved epoch")
+
+
 def load_weights(path: Path) -> dict[str, torch.Tensor]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: weights not found; the run may not have finished an "
-                              "epoch yet (resume it with `moveint train --resume RUN_DIR`)")
-    return load_file(str(path))
+                              f"epoch yet ({resume_hint(path.parent)})")
+    try:
+        return load_file(str(path))
+    except SafetensorError as exc:
+        raise damaged_run_file(path, exc) from exc
+
+
+def load_run_npz(path: Path) -> dict[str, Any]:
+    """A run's own ``.npz`` arrays (e.g. HMMs), read safely; a damaged file says what to do."""
+    from moveint.datasets.safe_npz import load_npz
+
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: not found; the run has not finished "
+                              f"({resume_hint(path.parent)})")
+    try:
+        return load_npz(path)
+    except UnsafeFileError:
+        raise
+    except DataError as exc:
+        raise damaged_run_file(path, exc) from exc
 
 
 M = TypeVar("M", bound=torch.nn.Module)
@@ -131,20 +162,23 @@ def load_state(path: Path) -> dict[str, Any]:
 
 
 def unfinished_note(run_dir: str | os.PathLike) -> str | None:
-    """A warning for a MoVEInt training run that stopped before its last epoch, else None.
+    """A warning for a training run that stopped before its last epoch, else None.
 
     Such a run is usable (its best epoch so far is saved) but is not the configured model.
-    Imported and baseline runs have no MoVEInt training state and give None.
+    Imported runs have no training state and give None.
     """
     run = Path(run_dir)
     if not (run / STATE).is_file() or not (run / CONFIG).is_file():
         return None
     cfg = load_json(run / CONFIG)
-    if cfg.get("method", "moveint") != "moveint" or "train" not in cfg:
+    if "train" not in cfg:
         return None
     state = load_state(run / STATE)
     if state.get("finished"):
         return None
+    if cfg.get("method", "moveint") != "moveint":
+        return (f"note: {run} stopped before its last epoch; these results use its last saved "
+                f"epoch. To finish it, {resume_hint(run)}.")
     total = cfg.get("refit", {}).get("epochs") or cfg["train"].get("epochs")
     return (f"note: {run} stopped after epoch {state['epoch'] + 1} of {total}; these results use "
             f"its best epoch so far ({state['best_epoch'] + 1}). Finish it with "

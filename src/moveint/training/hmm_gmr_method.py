@@ -30,7 +30,6 @@ from moveint.datasets import (
     load,
     split_validation,
 )
-from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
 from moveint.models import hmm_gmr as H
@@ -167,9 +166,10 @@ def load_hmm_gmr(run_dir: str | os.PathLike) -> HMMGMRPredictor:
     run = Path(run_dir)
     cfg = ck.load_json(run / ck.CONFIG)
     if cfg.get("method") != "hmm-gmr" or "model" not in cfg:
-        raise CheckpointError(f"{run}: not a finished hmm-gmr run directory")
+        raise CheckpointError(f"{run}: not a finished hmm-gmr run directory (if its training was "
+                              f"stopped: {ck.resume_hint(run)})")
     model = H.HMMGMR.from_arrays(H.HMMGMRConfig.from_dict(cfg["model"]),
-                                 load_npz(run / HMM_FILE))
+                                 ck.load_run_npz(run / HMM_FILE))
     return HMMGMRPredictor(model, cfg)
 
 

@@ -22,6 +22,20 @@ from moveint.errors import CheckpointError, ConfigError
 from moveint.training import checkpoint as ck
 
 
+def check_plan(seeds: list[int], epochs: int | None = None, what: str = "--seeds") -> None:
+    """Refuse seeds a run directory cannot be made of (negative, not whole, repeated: a repeated
+    seed would pool one run twice) and ``epochs`` < 1, before any run directory is written."""
+    bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0]
+    if bad:
+        raise ConfigError(f"{what} {' '.join(map(str, seeds))}: {bad} must be whole numbers >= 0")
+    twice = sorted({s for s in seeds if list(seeds).count(s) > 1})
+    if twice:
+        raise ConfigError(f"{what} {' '.join(map(str, seeds))}: {twice} given more than once; "
+                          "each is one run, counted once")
+    if epochs is not None and (isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1):
+        raise ConfigError(f"--epochs {epochs}: must be a whole number >= 1 (400 reproduces the paper)")
+
+
 class Predictor(Protocol):
     """A trained model that predicts a test trajectory the way an online controller would."""
 

@@ -48,14 +48,13 @@ from moveint.datasets.download import sha256_of
 from moveint.datasets.registry import info as dataset_info
 from moveint.datasets.registry import name_of as dataset_name_of
 from moveint.datasets.registry import names as dataset_names
-from moveint.datasets.safe_npz import load_npz
 from moveint.errors import CheckpointError, ConfigError
 from moveint.evaluation.measure import selection_error
 from moveint.models import mild as M
 from moveint.models.config import JsonConfig
 from moveint.models.gmr import HMM, transition_only_forward
 from moveint.training import checkpoint as ck
-from moveint.training.methods import Method, register, require_every_action
+from moveint.training.methods import Method, check_plan, register, require_every_action
 from moveint.training.trainer import epoch_bar, epoch_order, to_tensors
 
 HMM_FILE = "hmm.npz"
@@ -83,6 +82,9 @@ class MILDTrain(JsonConfig):
     val_fraction: float = 0.0  # 0: all training trajectories, as published
     val_seed: int = 0
     num_threads: int = 1
+
+    def __post_init__(self) -> None:
+        check_plan([self.seed], self.epochs, "seed")
 
 
 def stage_of(info: DatasetInfo) -> str:
@@ -279,7 +281,7 @@ def _human_model(hhi_run: Path, hhi_dataset: str, tr: MILDTrain
     if not (hhi_run / ck.STATE).exists() or not ck.load_state(hhi_run / ck.STATE).get("finished"):
         raise CheckpointError(f"{hhi_run}: the HHI stage has not finished")
     weights = ck.load_weights(hhi_run / ck.BEST)
-    hmms = M.unstack_hmms(load_npz(hhi_run / HMM_FILE))
+    hmms = M.unstack_hmms(ck.load_run_npz(hhi_run / HMM_FILE))
     source = {"run": str(hhi_run.resolve()), "dataset": hhi_dataset, "seed": seed,
               "epochs": epochs, "model_sha256": sha256_of(hhi_run / ck.BEST),
               "hmm_sha256": sha256_of(hhi_run / HMM_FILE)}
@@ -441,7 +443,7 @@ def load_mild(run_dir: str | os.PathLike) -> MILDPredictor:
     """The predictor of a MILD run directory (either stage)."""
     run = Path(run_dir)
     model, cfg = ck.load_run(run, "mild", lambda m: M.MILD(M.MILDConfig.from_dict(m)))
-    return MILDPredictor(model, M.unstack_hmms(load_npz(run / HMM_FILE)), cfg)
+    return MILDPredictor(model, M.unstack_hmms(ck.load_run_npz(run / HMM_FILE)), cfg)
 
 
 def fit_mild(dataset: str, run_dir: str | os.PathLike, *, seed: int = 0, epochs: int = 400,

@@ -72,6 +72,9 @@ class TrainConfig(JsonConfig):
             return ConfigError(f"TrainConfig.{name} = {getattr(self, name)!r}: must be {want}")
         def whole(v: object) -> bool:
             return isinstance(v, int) and not isinstance(v, bool)
+        for name in ("seed", "val_seed"):
+            if not whole(getattr(self, name)) or getattr(self, name) < 0:
+                raise bad(name, "a whole number >= 0")
         if not whole(self.epochs) or self.epochs < 1:
             raise bad("epochs", "a whole number >= 1 (400 reproduces the paper)")
         if not math.isfinite(self.lr) or self.lr <= 0:

@@ -22,6 +22,7 @@ from PIL import Image
 import moveint
 from moveint.datasets import InteractionDataset, registry
 from moveint.errors import MoveintError
+from moveint.evaluation.columns import num, pm
 from moveint.evaluation.evaluate import EvalResult, check_fits, result_for
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, summarise
@@ -63,12 +64,10 @@ def _img(png: bytes, alt: str) -> str:
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
 
 
-def _pm(mean: float | None, std: float | None = None, digits: int = 3) -> str:
+def _pm(mean: float | None, std: float | None = None) -> str:
     if mean is None or not np.isfinite(mean):
         return "–"
-    if std is None:
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+    return num(mean) if std is None else pm(mean, std)
 
 
 def _ratio(ours: float, paper: float | None) -> str:
@@ -180,7 +179,7 @@ def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
         head += ["paper Table II", "ours / paper", "original code, from scratch", "ours / original"]
     out = []
     for s in rows:
-        per = " ".join(f"{v:.3f}" for v in s.per_seed)
+        per = " ".join(num(v, s.mean) for v in s.per_seed)
         if note:
             out.append([_td(html.escape(s.action)), _td(_pm(s.mean, s.std)), _td(per)])
             continue
