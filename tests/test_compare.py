@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from moveint.cli import main
+from moveint.errors import ConfigError
 
 
 def test_compare_synthetic_tables(tmp_path, capsys):
@@ -150,8 +151,18 @@ def test_small_errors_of_own_data_are_not_printed_as_zero():
     from moveint.evaluation.reproduce import SeedSummary, format_summary
 
     assert pm(0.050, 0.003) == "0.050 ± 0.003" and num(0.0123) == "0.012"  # Table II's form
-    assert pm(8.3e-05, 2.1e-04) == "8.3e-05 ± 0.00021" and num(0.0) == "0.000"
+    assert pm(0.007, 0.015) == "0.007 ± 0.015" and pm(0.0, 0.0) == "0.000 ± 0.000"
+    assert pm(8.3e-05, 2.1e-04) == "8.30e-05 ± 2.10e-04" and num(float("nan")) == "nan"
     rows = [SeedSummary("reach", 8.3e-05, 2.1e-05, [6.2e-05, 1.04e-04], None, None)]
     text = format_summary("my-demos", "rad^2", [0, 1], rows)
-    assert "8.3e-05 ± 2.1e-05" in text and "6.2e-05 0.000104" in text and "0.000 " not in text
+    assert "8.30e-05 ± 2.10e-05" in text and "6.20e-05 1.04e-04" in text and "0.000" not in text
+
+
+def test_seeds_and_epochs_as_numpy_ints_become_plain_ints():
+    from moveint.training.methods import check_plan
+
+    seeds, epochs = check_plan(np.arange(3), np.int64(5))
+    assert seeds == [0, 1, 2] and epochs == 5 and all(type(s) is int for s in [*seeds, epochs])
+    with pytest.raises(ConfigError, match=r"\[0.5, True\] must be whole numbers"):
+        check_plan([0.5, True, 1])
 

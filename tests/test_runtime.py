@@ -367,7 +367,8 @@ def test_wrong_length_observation_names_the_layout(tmp_path):
     # text that numpy would parse, and booleans numpy would read as 1.0, are not positions
     for bad in (["0.1"] * 9, np.array(["0.1"] * 9), [True] * 9, np.array([0.1] * 8 + ["0.1"], object),
                 [True] + [0.1] * 8, [[0.1, 0.2, np.True_]] * 3,
-                [np.full(3, 0.1), np.full(3, 0.2), np.ones(3, bool)]):  # rows as arrays
+                [np.full(3, 0.1), np.full(3, 0.2), np.ones(3, bool)],  # rows as arrays
+                [np.array(0.1)] * 8 + [np.array(True)]):  # 0-d arrays
         with pytest.raises(ObservationError, match="not numeric"):
             policy.step(bad)
     masked = np.ma.masked_array(np.full(9, 0.2), mask=[True] + [False] * 8)  # untracked joint

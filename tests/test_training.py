@@ -73,6 +73,8 @@ def test_a_kill_while_the_epoch_is_being_saved_resumes_to_the_same_weights(tmp_p
         train("synthetic", tmp_path / "cut", config=cfg, progress=False, tensorboard=False)
     monkeypatch.setattr(ck, "save_state", real)
     cut = tmp_path / "cut"
+    with open(cut / ck.HISTORY, "a") as f:
+        f.write('{"epoch": 2, "lo')  # and a row the kill cut short
     assert ck.load_state(cut / ck.STATE)["epoch"] == 0
     with safe_open(str(cut / ck.LAST), "pt") as f:
         assert f.metadata()["epoch"] == "1"  # the weights ran ahead of the resume state
@@ -82,6 +84,9 @@ def test_a_kill_while_the_epoch_is_being_saved_resumes_to_the_same_weights(tmp_p
         assert all(torch.equal(w1[k], w2[k]) for k in w1)
     rows = [json.loads(line) for line in (cut / ck.HISTORY).read_text().splitlines()]
     assert [r["epoch"] for r in rows] == [0, 1, 2]
+    before = [(p.name, p.stat().st_mtime_ns) for p in sorted(cut.iterdir()) if p.is_file()]
+    train("synthetic", cut, resume=True, progress=False, tensorboard=False)  # finished: re-used
+    assert [(p.name, p.stat().st_mtime_ns) for p in sorted(cut.iterdir()) if p.is_file()] == before
 
 
 def test_a_damaged_weights_file_is_named_with_the_fix(tmp_path):
@@ -358,3 +363,7 @@ def test_a_very_long_trajectory_is_warned_about_before_memory_runs_out(tmp_path,
         train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1), progress=False,
               tensorboard=False)
     assert rec[0].filename == __file__
+    with pytest.warns(MoveintWarning, match="has \\d+ frames") as rec:  # said in the nested selection run
+        train("synthetic", tmp_path / "refit", config=TrainConfig(epochs=1, refit=True),
+              progress=False, tensorboard=False)
+    assert [r.filename for r in rec] == [__file__]  # once, at the user's call

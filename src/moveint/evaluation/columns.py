@@ -28,16 +28,15 @@ def label_width(names: Iterable[str], minimum: int = 20) -> int:
 
 
 def num(v: float, like: float | None = None) -> str:
-    """A score as tables print it: 3 decimals (Table II's form), or 3 significant digits when
-    the value it goes with (``like``, e.g. the row's mean; default ``v``) is below 0.01, where 3
-    decimals would print an own dataset's small errors as 0.000."""
+    """A score as tables print it: 3 decimals (Table II's form), or ``8.30e-05`` when the value
+    it goes with (``like``, e.g. the row's mean; default ``v``) would print as 0.000 (an own
+    dataset's small errors)."""
     ref = abs(v if like is None else like)
-    if not math.isfinite(v) or ref >= 0.01 or ref == 0:
+    if not (math.isfinite(v) and math.isfinite(ref)) or ref == 0 or ref >= 5e-4:
         return f"{v:.3f}"
-    return f"{v:.3g}"
+    return f"{v:.2e}"
 
 
 def pm(mean: float, std: float) -> str:
     """``mean ± std`` with ``num``: the std takes the mean's form."""
     return f"{num(mean)} ± {num(std, mean)}"
-

@@ -64,8 +64,8 @@ def cross_validate(dataset: str, out_root: str | os.PathLike, *,
                    progress: bool = False, jobs: int = 1) -> list[FoldResult]:
     """Train one setting per (fold, seed) under ``out_root`` (finished runs are re-used), ``jobs``
     runs at a time, and score each on its held-out fold."""
-    check_plan(list(seeds))
-    check_plan(list(folds), what="--folds")  # fold f holds out with seed 100 + f
+    seeds = tuple(check_plan(seeds)[0])
+    folds = tuple(check_plan(folds, what="--folds")[0])  # fold f holds out with seed 100 + f
     ds = load(dataset, "train", data_dir)
     config = config or TrainConfig()
     splits = {fold: held_out_fold(ds, fold, fraction) for fold in folds}

@@ -61,7 +61,7 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
                 data_dir: str | os.PathLike | None = None, jobs: int = 1, method: str = "moveint",
                 log: Callable[[str], None] = print, **kw: Any) -> list[Path]:
     """Train (or resume) every seed's run of ``method``; finished runs are re-used."""
-    check_plan(seeds, epochs)
+    seeds, epochs = check_plan(seeds, epochs)
     runs = [run_dir_for(root, dataset, s, method) for s in seeds]
     todo = []
     dd = None if data_dir is None else str(data_dir)

@@ -92,7 +92,11 @@ def numbers(v: object) -> np.ndarray:
     if isinstance(v, list | tuple):  # numpy turns [True, 0.1] into [1.0, 0.1]
         kinds = set(map(type, v))
         if kinds & _NESTED:  # (joints, 3) as rows: look at the elements
-            kinds = set(map(type, np.asarray(v, dtype=object).reshape(-1)))
+            items = np.asarray(v, dtype=object).reshape(-1)
+            kinds = set(map(type, items))
+            if np.ndarray in kinds and any(isinstance(x, np.ndarray) and x.dtype.kind in "USb"
+                                           for x in items):  # 0-d or ragged arrays as elements
+                raise TypeError(f"{v!r:.40} holds text or booleans, not numbers")
         if kinds & _NOT_NUMBERS:
             raise TypeError(f"{v!r:.40} holds text or booleans, not numbers")
     raw = np.asarray(v)

@@ -101,7 +101,7 @@ class BuetepageTrainConfig(JsonConfig):
     checkpoint_every: int = 10  # epochs; and always at the end of a stage
 
     def __post_init__(self) -> None:
-        check_plan([self.seed], self.epochs, "seed")
+        (self.seed,), self.epochs = check_plan([self.seed], self.epochs, "seed")
 
 
 # ----------------------------------------------------------------------------------------------

@@ -75,11 +75,14 @@ def resume_hint(run: str | os.PathLike) -> str:
     """How to continue a stopped run: MoVEInt runs by ``train --resume``; the baselines' runs are
     made by ``compare`` / ``reproduce``, which continue them when given the same command."""
     run = Path(run)
-    cfg = json.loads((run / CONFIG).read_text()) if (run / CONFIG).is_file() else {}
+    try:
+        cfg = json.loads((run / CONFIG).read_text())
+    except (OSError, json.JSONDecodeError):
+        cfg = {}
     if cfg.get("method", "moveint") == "moveint":
         return f"resume it with `moveint train --resume {run}`"
-    return ("re-run the `moveint compare` (or `reproduce`) command that trained it: finished runs "
-            "are re-used and a stopped one continues from its last saved epoch")
+    return ("re-run the `moveint compare` command that trained it: finished runs are re-used and a "
+            "stopped one continues from its last saved epoch")
 
 
 def load_weights(path: Path) -> dict[str, torch.Tensor]:
@@ -105,8 +108,8 @@ def load_run_npz(path: Path) -> dict[str, Any]:
         return load_npz(path)
     except UnsafeFileError:
         raise
-    except DataError as exc:
-        raise damaged_run_file(path, exc) from exc
+    except DataError as exc:  # its cause, not its advice (which is about data files)
+        raise damaged_run_file(path, exc.__cause__ or exc) from exc
 
 
 M = TypeVar("M", bound=torch.nn.Module)
@@ -152,7 +155,12 @@ def trim_history(run: Path, keep: Callable[[dict[str, Any]], bool]) -> None:
     path = Path(run) / HISTORY
     if not path.exists():
         return
-    rows = [r for r in path.read_text().splitlines() if r and keep(json.loads(r))]
+    def kept(line: str) -> bool:
+        try:
+            return keep(json.loads(line))
+        except json.JSONDecodeError:  # a row cut short by the kill: its epoch is re-run
+            return False
+    rows = [r for r in path.read_text().splitlines() if r and kept(r)]
     _atomic(path, lambda tmp: Path(tmp).write_text("".join(r + "\n" for r in rows)))
 
 

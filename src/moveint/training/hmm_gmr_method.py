@@ -165,9 +165,10 @@ class HMMGMRPredictor:
 def load_hmm_gmr(run_dir: str | os.PathLike) -> HMMGMRPredictor:
     run = Path(run_dir)
     cfg = ck.load_json(run / ck.CONFIG)
-    if cfg.get("method") != "hmm-gmr" or "model" not in cfg:
-        raise CheckpointError(f"{run}: not a finished hmm-gmr run directory (if its training was "
-                              f"stopped: {ck.resume_hint(run)})")
+    if cfg.get("method") != "hmm-gmr":
+        raise CheckpointError(f"{run}: not an hmm-gmr run directory")
+    if "model" not in cfg:
+        raise CheckpointError(f"{run}: the hmm-gmr fit has not finished; {ck.resume_hint(run)}")
     model = H.HMMGMR.from_arrays(H.HMMGMRConfig.from_dict(cfg["model"]),
                                  ck.load_run_npz(run / HMM_FILE))
     return HMMGMRPredictor(model, cfg)

@@ -10,7 +10,7 @@ with a ``CheckpointError``: it executes MoVEInt's one-step network (``runtime.we
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -22,18 +22,28 @@ from moveint.errors import CheckpointError, ConfigError
 from moveint.training import checkpoint as ck
 
 
-def check_plan(seeds: list[int], epochs: int | None = None, what: str = "--seeds") -> None:
-    """Refuse seeds a run directory cannot be made of (negative, not whole, repeated: a repeated
-    seed would pool one run twice) and ``epochs`` < 1, before any run directory is written."""
-    bad = [s for s in seeds if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0]
+def _whole(v: object) -> int | None:
+    """``v`` as an int if it is a whole number (numpy ints too; not bools or floats), else None."""
+    return None if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer) else int(v)
+
+
+def check_plan(seeds: Sequence[int], epochs: int | None = None, what: str = "--seeds"
+               ) -> tuple[list[int], int | None]:
+    """Seeds and epochs as plain ints, once they can make run directories: seeds whole, >= 0 and
+    not repeated (a repeated seed would pool one run twice), ``epochs`` whole and >= 1.
+    Raised before any run directory is written."""
+    given = " ".join(map(str, seeds))
+    whole = [_whole(s) for s in seeds]
+    bad = [s for s, w in zip(seeds, whole, strict=True) if w is None or w < 0]
     if bad:
-        raise ConfigError(f"{what} {' '.join(map(str, seeds))}: {bad} must be whole numbers >= 0")
-    twice = sorted({s for s in seeds if list(seeds).count(s) > 1})
+        raise ConfigError(f"{what} {given}: {bad} must be whole numbers >= 0")
+    twice = sorted({w for w in whole if whole.count(w) > 1})
     if twice:
-        raise ConfigError(f"{what} {' '.join(map(str, seeds))}: {twice} given more than once; "
-                          "each is one run, counted once")
-    if epochs is not None and (isinstance(epochs, bool) or not isinstance(epochs, int) or epochs < 1):
+        raise ConfigError(f"{what} {given}: {twice} given more than once; each is one run, "
+                          "counted once")
+    if epochs is not None and ((n := _whole(epochs)) is None or n < 1):
         raise ConfigError(f"--epochs {epochs}: must be a whole number >= 1 (400 reproduces the paper)")
+    return whole, None if epochs is None else int(epochs)  # type: ignore[return-value]
 
 
 class Predictor(Protocol):

@@ -84,7 +84,7 @@ class MILDTrain(JsonConfig):
     num_threads: int = 1
 
     def __post_init__(self) -> None:
-        check_plan([self.seed], self.epochs, "seed")
+        (self.seed,), self.epochs = check_plan([self.seed], self.epochs, "seed")
 
 
 def stage_of(info: DatasetInfo) -> str:

@@ -73,6 +73,8 @@ class TrainConfig(JsonConfig):
         def whole(v: object) -> bool:
             return isinstance(v, int) and not isinstance(v, bool)
         for name in ("seed", "val_seed"):
+            if isinstance(getattr(self, name), np.integer):  # e.g. from np.arange: JSON needs int
+                setattr(self, name, int(getattr(self, name)))
             if not whole(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a whole number >= 0")
         if not whole(self.epochs) or self.epochs < 1:
@@ -366,14 +368,14 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         # the weights of the state's epoch (last.safetensors may be one epoch ahead of it when
         # a kill came while the epoch was saved; older runs' states have no "model")
         net.load_state_dict(state["model"] if "model" in state else ck.load_weights(run / ck.LAST))
-        ck.trim_history(run, lambda row: row["epoch"] <= state["epoch"])
         opt.load_state_dict(state["optimizer"])
         if ema is not None:
             ema.load_state_dict(state["ema"])
         start, best, best_epoch = state["epoch"] + 1, state["best"], state["best_epoch"]
         stale = state["stale"]
-        if state.get("finished"):
+        if state.get("finished"):  # re-used as it is: nothing in the run is written
             return run
+        ck.trim_history(run, lambda row: row["epoch"] <= state["epoch"])
     fit_data, val_data = to_tensors(fit, device), to_tensors(val, device)
     log = _Log(run, tensorboard)
     bar = epoch_bar(progress, n_epochs, start, f"train {ds.name}")
