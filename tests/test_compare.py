@@ -40,6 +40,12 @@ def test_compare_synthetic_tables(tmp_path, capsys):
     for table in (out, md, tex):
         assert "2 epochs" in table and "moveint" in table and "human windows only" in table
     assert tex.startswith("% synthetic, 2 epochs") and "std over windows" in tex
+    # a later call with other methods replaces the table, and says which methods it dropped
+    data["methods"]["mild"] = data["methods"]["moveint"]
+    stem.with_suffix(".json").write_text(json.dumps(data))
+    assert main(["compare", "--dataset", "synthetic", "--methods", "moveint", "--seeds", "0", "1",
+                 "--epochs", "2", "--out", str(root), "--jobs", "1"]) == 0
+    assert "held mild too; their runs are kept: give --methods moveint mild" in capsys.readouterr().err
 
 
 def test_compare_checks_method_names_before_training(tmp_path, capsys):
@@ -165,4 +171,13 @@ def test_seeds_and_epochs_as_numpy_ints_become_plain_ints():
     assert seeds == [0, 1, 2] and epochs == 5 and all(type(s) is int for s in [*seeds, epochs])
     with pytest.raises(ConfigError, match=r"\[0.5, True\] must be whole numbers"):
         check_plan([0.5, True, 1])
+
+
+def test_a_missing_data_file_is_said_once_before_any_method(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("MOVEINT_DATA_DIR", raising=False)
+    assert main(["compare", "--dataset", "nuisi-pepper", "--methods", "mild", "hmm-gmr", "--seeds",
+                 "0", "--data-dir", str(tmp_path / "nowhere"), "--out", str(tmp_path / "runs")]) == 2
+    out, err = capsys.readouterr()
+    assert err.count("file 'nuisi/traj_data.npz' not found") == 1 and "not compared" not in out
+    assert not (tmp_path / "runs").exists()
 

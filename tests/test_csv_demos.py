@@ -140,9 +140,13 @@ def test_spreadsheet_quirks_and_folder_conventions(tmp_path, capsys):
     text = (root / "point" / "a.csv").read_text().replace(",", ";").replace(".", ",")
     (root / "point" / "b.csv").write_text("\r\n".join(text.splitlines()[:20] + ["", ""]
                                                       + text.splitlines()[20:]) + "\r\n\r\n")
-    assert main(["data", "from-csv", str(root), "--out", str(tmp_path / "d.npz"), "--name", "lab",
-                 "--human-joints", *JOINTS, "--robot-joints", *ROBOT, "--rate", "30",
-                 "--test-fraction", "0.4"]) == 0
+    (root / "push").mkdir()  # an action exported with the wrong extension
+    (root / "push" / "rec1.txt").write_text("not read")
+    with pytest.warns(MoveintWarning, match=r"push: no \.csv files \(found rec1\.txt ...\); "
+                                            r"action 'push' is left out"):
+        assert main(["data", "from-csv", str(root), "--out", str(tmp_path / "d.npz"), "--name",
+                     "lab", "--human-joints", *JOINTS, "--robot-joints", *ROBOT, "--rate", "30",
+                     "--test-fraction", "0.4"]) == 0
     out = capsys.readouterr().out
     # natural order of the paths under the action folder: day2/rec11, rec1, rec2, rec10
     assert "test split, wave: wave/rec2.csv, wave/rec10.csv" in out

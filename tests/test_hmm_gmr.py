@@ -299,3 +299,14 @@ def test_a_damaged_or_missing_model_file_says_what_to_do(tmp_path):
     with pytest.raises(CheckpointError, match=r"hmm.npz: not found.*re-run the `moveint compare`"):
         evaluate(run, save=False)
 
+
+def test_more_states_than_distinct_windows_starts_cleanly():
+    """Short own trajectories: k-means leaves clusters empty; they are re-seeded, silently."""
+    import warnings
+
+    x = np.repeat(np.random.default_rng(0).normal(size=(3, 4)), 10, axis=0)  # 3 distinct windows
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        hmm = H.init_kmeans(x, [10, 10, 10], 16, 1.0, 0)
+    assert np.isfinite(hmm.mu).all() and hmm.mu.shape == (16, 4)
+

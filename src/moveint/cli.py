@@ -200,13 +200,17 @@ def _reproduce(args: argparse.Namespace) -> None:
 
 
 def _compare(args: argparse.Namespace) -> None:
-    from moveint.evaluation.compare import compare, format_text, save
+    from moveint.evaluation.compare import compare, dropped_methods, format_text, save
 
     c = compare(args.dataset, args.methods, args.seeds, args.out, args.epochs, args.data_dir,
                 args.jobs)
     print(format_text(c))
     stem = Path(args.out) / c.dataset / "table2"
+    gone = dropped_methods(c, stem)
     print("saved " + ", ".join(str(p) for p in save(c, stem)))
+    if gone:
+        print(f"note: the table replaced held {', '.join(gone)} too; their runs are kept: give "
+              f"--methods {' '.join([*c.rows, *gone])} to tabulate them together", file=sys.stderr)
 
 
 def _cross_validate(args: argparse.Namespace) -> None:

@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from moveint.datasets.demos import ROBOT_KINDS, Demo, save_demos
-from moveint.errors import DataError
+from moveint.errors import DataError, MoveintWarning, warn
 
 _SEPARATORS = ("_", ".", " ", "/", "")
 
@@ -173,6 +173,10 @@ def _demo_files(folder: Path) -> dict[str, list[Path]]:
                  and not any(part.startswith(".") for part in p.relative_to(d).parts)]
         if files:
             out[d.name] = sorted(files, key=lambda p, d=d: _natural(p, d))
+        else:  # a typo'd extension (.txt, .CSV.bak) would drop an action without a word
+            other = sorted(p.name for p in d.rglob("*") if p.is_file())[:3]
+            warn(f"{d}: no .csv files" + (f" (found {', '.join(other)} ...)" if other else "")
+                 + f"; action '{d.name}' is left out of this split", MoveintWarning)
     return out
 
 

@@ -9,10 +9,12 @@ from __future__ import annotations
 import csv
 import json
 import os
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from moveint.datasets import info as dataset_info
+from moveint.datasets import load
 from moveint.errors import ConfigError, MoveintError
 from moveint.evaluation.columns import label_width, left, pm, right
 from moveint.evaluation.paper import DEFAULT_METHODS, PAPER_NAMES, paper_value
@@ -58,7 +60,7 @@ class Comparison:
 def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | None = None,
             root: str | os.PathLike = "runs", epochs: int = 400,
             data_dir: str | os.PathLike | None = None, jobs: int = 1,
-            log=print) -> Comparison:  # noqa: ANN001
+            log: Callable[[str], None] = print) -> Comparison:
     """Train what is missing (re-using finished runs), evaluate every seed, summarise.
 
     A method that cannot run on this dataset (a ``MoveintError``: wiring, data, checkpoint) is
@@ -69,6 +71,7 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     if unknown:  # before any training: a typo must not cost a run or overwrite a table
         raise ConfigError(f"unknown method(s) {unknown}; choose from {', '.join(method_names())}")
     seeds = list(seeds if seeds is not None else [0, 1, 2])
+    load(dataset, "train", data_dir)  # a missing or bad data file: said once, not per method
     info = dataset_info(dataset)
     rows, notes, paper_omitted = {}, {}, ""
     first_error: MoveintError | None = None
@@ -196,6 +199,15 @@ def format_latex(c: Comparison) -> str:
         lines.append(f"{first} & {_tex(a)} & " + " & ".join(cells) + end)
     lines.append(r"\end{tabular}")
     return "\n".join(lines) + "\n"
+
+
+def dropped_methods(c: Comparison, stem: str | os.PathLike) -> list[str]:
+    """Methods of the table already at ``stem`` that ``c`` leaves out: saving replaces them."""
+    try:
+        old = json.loads(Path(stem).with_suffix(".json").read_text()).get("methods", {})
+    except (OSError, ValueError, AttributeError):  # none yet, or not a table of ours
+        return []
+    return [m for m in old if m not in c.rows]
 
 
 def save(c: Comparison, stem: str | os.PathLike) -> list[Path]:

@@ -22,6 +22,7 @@ at D = 180 on this machine, against well under a second with the BLAS-based M-st
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,7 +94,10 @@ def init_kmeans(x: np.ndarray, lengths: list[int], k: int, shrinkage: float, see
     if k == 1:
         labels = np.zeros(len(x), dtype=int)
     else:
-        _, labels = kmeans2(x, k, minit="++", seed=np.random.default_rng(seed))
+        with warnings.catch_warnings():  # more states than distinct windows: empty clusters,
+            warnings.filterwarnings("ignore", "One of the clusters is empty")  # re-seeded below
+            warnings.filterwarnings("ignore", category=RuntimeWarning, module="scipy")
+            _, labels = kmeans2(x, k, minit="++", seed=np.random.default_rng(seed))
     w = np.eye(k)[labels]  # (N, K) hard responsibilities
     counts = w.sum(0)
     mu, scatter = gmr.weighted_moments(x, w / np.maximum(counts, 1.0))
