@@ -256,7 +256,8 @@ def test_an_empty_validation_split_is_named_before_the_grid_is_fitted(tmp_path):
     from moveint.training.hmm_gmr_method import fit_hmm_gmr
 
     path = str(_save(tmp_path / "few.npz", n_train=4))
-    with pytest.raises(ConfigError, match=r"holds out no trajectory .*one grid point"):
+    with pytest.raises(ConfigError, match=r"holds out no trajectory .*fit one grid point from "
+                                          r"Python: .*fit_hmm_gmr"):
         fit_hmm_gmr(path, tmp_path / "r", progress=False)
     assert not (tmp_path / "r").exists()
     run = fit_hmm_gmr(path, tmp_path / "one", states=[2], shrinkage=[1.0], progress=False)

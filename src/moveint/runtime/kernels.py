@@ -34,12 +34,6 @@ HAVE_NUMBA: bool = numba is not None
 _N_ENC, _N_DEC, _N, _Z, _H, _WIH, _WHH, _BIH, _BHH, _D, _WIDTH = range(11)
 
 
-def split_outputs(out: np.ndarray, d: int, n: int
-                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """out -> robot (D,), components (N, D), alpha (N,), h_new (H,) (views)."""
-    return out[:d], out[d:d + n * d].reshape(n, d), out[d + n * d:d + n * d + n], out[d + n * d + n:]
-
-
 def pack(w: PolicyWeights) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(params float64 (P,), layers int64 (L, 5) [off_w, off_b, out, in, act], meta int64)."""
     chunks: list[np.ndarray] = []
@@ -233,10 +227,7 @@ class NumbaStep:
                                "use backend='numpy' instead")
         self.params, self.layers, self.meta = pack(w)
         self.hidden_size, self.n, self.d = w.hidden_size, w.num_components, w.target_dim
-        self._call(np.zeros(w.input_dim), np.zeros(self.hidden_size))  # compile now
-
-    def _call(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
-        return _step_jit(self.params, self.layers, self.meta, x, h)
+        self(np.zeros(w.input_dim), np.zeros(self.hidden_size))  # compile now
 
     def __call__(self, x: np.ndarray, h: np.ndarray) -> np.ndarray:
         """-> out (D + N D + N + H,): [robot, components, alpha, h_new] (a new array)."""

@@ -65,7 +65,7 @@ class TimingWarning(MoveintWarning):
 
 class StepFunction(Protocol):
     """window (I,) float64, h (H,) float64 -> out (D + N D + N + H,) float64, a new array:
-    [robot (D), components (N, D), alpha (N), h_new (H)] (``kernels.split_outputs``)."""
+    [robot (D), components (N, D), alpha (N), h_new (H)] (read by ``StepResult``)."""
 
     name: str
     hidden_size: int

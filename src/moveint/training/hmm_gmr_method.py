@@ -100,8 +100,9 @@ def _fit(dataset: str, run: Path, seed: int, data_dir: str | os.PathLike | None,
         raise ConfigError(
             f"'{ds.name}': HMM-GMR picks (K, n0) from a grid of {grid} on the validation split, "
             f"but val_fraction {train['val_fraction']} holds out no trajectory "
-            f"({hold_out_rule(ds)}). Record more demonstrations, or give one grid point "
-            "(states=[K], shrinkage=[n0]).")
+            f"({hold_out_rule(ds)}). Record more demonstrations, or fit one grid point from "
+            "Python: moveint.training.hmm_gmr_method.fit_hmm_gmr(DATA, RUN_DIR, states=[K], "
+            "shrinkage=[n0]).")
     base = dict(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim, dataset=ds.name,
                 window=ds.info.window, **model_kw)
     config = {"method": "hmm-gmr", "dataset": ds.name,
