@@ -101,6 +101,19 @@ def test_a_damaged_weights_file_is_named_with_the_fix(tmp_path):
             use()
 
 
+def test_reproduce_says_it_resumes_a_stopped_seed(tmp_path, kill_training):
+    from moveint.evaluation.reproduce import train_seeds
+
+    revive = kill_training(2)
+    with pytest.raises(KeyboardInterrupt):
+        train_seeds("synthetic", [0], tmp_path, epochs=3, log=lambda _: None)
+    revive()
+    lines: list[str] = []
+    train_seeds("synthetic", [0, 1], tmp_path, epochs=3, log=lines.append)
+    assert any("seed 0: resuming stopped run" in ln for ln in lines)
+    assert any("seed 1: training ->" in ln for ln in lines)
+
+
 def test_validation_split_excludes_test_and_is_recorded(tmp_path):
     run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1),
                 progress=False, tensorboard=False)

@@ -63,11 +63,12 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
     """Train (or resume) every seed's run of ``method``; finished runs are re-used."""
     seeds, epochs = check_plan(seeds, epochs)
     runs = [run_dir_for(root, dataset, s, method) for s in seeds]
-    todo = []
+    todo, stopped = [], []
     dd = None if data_dir is None else str(data_dir)
     for seed, run in zip(seeds, runs, strict=True):
         if (run / ck.CONFIG).exists():
             check_reusable(run, seed, epochs, kw, method)
+            stopped.append(seed)
             if _is_finished(run):
                 # the method's own fit checks every training setting of the run against the
                 # defaults this call implies (a run trained with another lr is refused) and
@@ -79,9 +80,10 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
         todo.append((str(run), seed))
     if jobs > 1 and len(todo) > 1:
         log(f"  {method}: training {len(todo)} seed(s) in {jobs} processes ...")
-    else:
-        for run, seed in todo:
-            log(f"  {method} seed {seed}: training -> {run}")
+    for run, seed in todo:
+        if seed in stopped or jobs == 1 or len(todo) == 1:
+            log(f"  {method} seed {seed}: {'resuming stopped run' if seed in stopped else 'training'}"
+                f" -> {run}")
     run_calls(_fit_one, [(method, dataset, run, seed, epochs, dd, kw) for run, seed in todo],
               jobs, done=lambda run: log(f"  finished {run}"))
     return runs
