@@ -114,6 +114,18 @@ def test_reproduce_says_it_resumes_a_stopped_seed(tmp_path, kill_training):
     assert any("seed 1: training ->" in ln for ln in lines)
 
 
+def test_warnings_of_worker_processes_are_said_at_the_users_call(tmp_path):
+    from test_demos import _save
+
+    from moveint.evaluation.reproduce import train_seeds
+
+    path = str(_save(tmp_path / "few.npz", n_train=4))  # too few to hold out a validation split
+    with pytest.warns(MoveintWarning, match="holds out no trajectory at all") as rec:
+        train_seeds(path, [0, 1], tmp_path / "runs", epochs=1, jobs=2, log=lambda _: None)
+    said = [r for r in rec if "holds out no trajectory" in str(r.message)]
+    assert len(said) == 2 and {r.filename for r in said} == {__file__}  # one per worker
+
+
 def test_validation_split_excludes_test_and_is_recorded(tmp_path):
     run = train("synthetic", tmp_path / "r", config=TrainConfig(epochs=1),
                 progress=False, tensorboard=False)

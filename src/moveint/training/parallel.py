@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from typing import Any, TypeVar
 
-from moveint.errors import ConfigError
+from moveint.errors import ConfigError, warn
 
 R = TypeVar("R")
 
@@ -32,9 +33,11 @@ def run_calls(fn: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs: int 
     # spawn: a fresh interpreter per worker (torch and fork do not mix)
     try:
         with ProcessPoolExecutor(min(jobs, len(calls)), mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(fn, *c, progress=False): i for i, c in enumerate(calls)}
+            futures = {pool.submit(_with_warnings, fn, *c): i for i, c in enumerate(calls)}
             for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
+                results[futures[fut]], said = fut.result()
+                for message, category in said:  # as the serial path would: at the user's call
+                    warn(message, category)
                 if done is not None:
                     done(results[futures[fut]])
     except BrokenProcessPool as exc:
@@ -42,6 +45,14 @@ def run_calls(fn: Callable[..., R], calls: Sequence[tuple[Any, ...]], jobs: int 
                           "machine ran out of memory: use fewer jobs. Runs that finished are "
                           "on disk and are re-used when you start again.") from None
     return results
+
+
+def _with_warnings(fn: Callable[..., R], *args: Any) -> tuple[R, list[tuple[str, type[Warning]]]]:
+    """Run ``fn`` in a worker and hand its warnings to the parent, which says them where the
+    user sees them (a worker's own would name a line of concurrent.futures, in another format)."""
+    with warnings.catch_warnings(record=True) as said:
+        out = fn(*args, progress=False)
+    return out, [(str(w.message), w.category) for w in said]
 
 
 _UNGUARDED = ("Worker processes (jobs > 1) start a fresh Python that imports your script: "
