@@ -173,13 +173,14 @@ def save_demos(path: str | os.PathLike, name: str, train: Sequence[Demo], test: 
     if robot_kind == "cartesian" and robot_units not in HUMAN_SCALE:
         raise DataError(f"{path}: robot_units={robot_units!r} for a cartesian robot; its points "
                         f"must be one of {', '.join(HUMAN_SCALE)} (stored in metres)")
-    r_scale, r_given = r_scales.get(robot_units, 1.0), robot_units
-    if robot_units not in r_scales:  # e.g. a prismatic axis in m: kept, but not checked
+    r_given = robot_units
+    if robot_units in r_scales:
+        r_scale, robot_units = r_scales[robot_units], "m" if robot_kind == "cartesian" else "rad"
+    else:  # e.g. a prismatic axis in m: kept, but not checked
+        r_scale = 1.0
         warn(f"{path}: robot_units={robot_units!r} is not one of {', '.join(r_scales)}; the robot "
              "values are stored as given, unconverted and without the degrees check",
              MoveintWarning)
-    if robot_units in r_scales:
-        robot_units = "m" if robot_kind == "cartesian" else "rad"
     if human_units not in HUMAN_SCALE:
         raise DataError(f"{path}: human_units={human_units!r}; the human joints' positions must "
                         f"be one of {', '.join(HUMAN_SCALE)} (stored in metres, which the model "

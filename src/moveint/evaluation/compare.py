@@ -13,7 +13,6 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from moveint.datasets import info as dataset_info
 from moveint.datasets import load
 from moveint.errors import ConfigError, MoveintError
 from moveint.evaluation.columns import label_width, left, pm, right
@@ -71,8 +70,7 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     if unknown:  # before any training: a typo must not cost a run or overwrite a table
         raise ConfigError(f"unknown method(s) {unknown}; choose from {', '.join(method_names())}")
     seeds = list(seeds if seeds is not None else [0, 1, 2])
-    load(dataset, "train", data_dir)  # a missing or bad data file: said once, not per method
-    info = dataset_info(dataset)
+    info = load(dataset, "train", data_dir).info  # a missing or bad file: said once, not per method
     rows, notes, paper_omitted = {}, {}, ""
     first_error: MoveintError | None = None
     for m in methods:

@@ -68,7 +68,6 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
     for seed, run in zip(seeds, runs, strict=True):
         if (run / ck.CONFIG).exists():
             check_reusable(run, seed, epochs, kw, method)
-            stopped.append(seed)
             if _is_finished(run):
                 # the method's own fit checks every training setting of the run against the
                 # defaults this call implies (a run trained with another lr is refused) and
@@ -77,11 +76,13 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
                                        resume=True, progress=False, **kw)
                 log(f"  {method} seed {seed}: re-using finished run {run}")
                 continue
+            stopped.append(seed)
         todo.append((str(run), seed))
-    if jobs > 1 and len(todo) > 1:
+    parallel = jobs > 1 and len(todo) > 1
+    if parallel:
         log(f"  {method}: training {len(todo)} seed(s) in {jobs} processes ...")
     for run, seed in todo:
-        if seed in stopped or jobs == 1 or len(todo) == 1:
+        if seed in stopped or not parallel:
             log(f"  {method} seed {seed}: {'resuming stopped run' if seed in stopped else 'training'}"
                 f" -> {run}")
     run_calls(_fit_one, [(method, dataset, run, seed, epochs, dd, kw) for run, seed in todo],

@@ -222,12 +222,16 @@ class OnnxStep:
 
     name = "onnx"
 
-    def __init__(self, path: str | os.PathLike, threads: int = 1) -> None:
+    def __init__(self, path: str | os.PathLike, threads: int = 1,
+                 run: str | os.PathLike | None = None) -> None:
+        """``run``: the run directory the file was exported from (default: the file's folder)."""
         ort = _need("onnxruntime", "onnxruntime")
         path = Path(path)
         if not path.is_file():
-            raise CheckpointError(f"{path}: no exported model; run `moveint export "
-                                  f"{path.parent} --format onnx` first")
+            run = Path(run) if run is not None else path.parent
+            out = "" if path == run / ONNX_FILE else f" --out {path}"
+            raise CheckpointError(f"{path}: no exported model; run `moveint export {run} "
+                                  f"--format onnx{out}` first")
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1

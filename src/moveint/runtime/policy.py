@@ -243,11 +243,7 @@ def _make_backend(name: str, run: Path, weights: str, onnx_path: str | os.PathLi
         from moveint.runtime.export import ONNX_FILE, OnnxStep, check_onnx_for_run
 
         path = Path(onnx_path) if onnx_path is not None else run / ONNX_FILE
-        if not path.is_file():  # named here, where the run is known
-            out = "" if onnx_path is None else f" --out {path}"
-            raise CheckpointError(f"{path}: no exported model; run `moveint export {run} "
-                                  f"--format onnx{out}` first")
-        step = OnnxStep(path)
+        step = OnnxStep(path, run=run)
         check_onnx_for_run(step, run, path)
         return step, read_config(run)
     w, cfg = load_policy_weights(run, weights)

@@ -22,7 +22,7 @@ from moveint.errors import CheckpointError, ConfigError
 from moveint.training import checkpoint as ck
 
 
-def _whole(v: object) -> int | None:
+def whole_number(v: object) -> int | None:
     """``v`` as an int if it is a whole number (numpy ints too; not bools or floats), else None."""
     return None if isinstance(v, bool | np.bool_) or not isinstance(v, int | np.integer) else int(v)
 
@@ -33,7 +33,7 @@ def check_plan(seeds: Sequence[int], epochs: int | None = None, what: str = "--s
     not repeated (a repeated seed would pool one run twice), ``epochs`` whole and >= 1.
     Raised before any run directory is written."""
     given = " ".join(map(str, seeds))
-    whole = [_whole(s) for s in seeds]
+    whole = [whole_number(s) for s in seeds]
     bad = [s for s, w in zip(seeds, whole, strict=True) if w is None or w < 0]
     if bad:
         raise ConfigError(f"{what} {given}: {bad} must be whole numbers >= 0")
@@ -41,7 +41,7 @@ def check_plan(seeds: Sequence[int], epochs: int | None = None, what: str = "--s
     if twice:
         raise ConfigError(f"{what} {given}: {twice} given more than once; each is one run, "
                           "counted once")
-    if epochs is not None and ((n := _whole(epochs)) is None or n < 1):
+    if epochs is not None and ((n := whole_number(epochs)) is None or n < 1):
         raise ConfigError(f"--epochs {epochs}: must be a whole number >= 1 (400 reproduces the paper)")
     return whole, None if epochs is None else int(epochs)  # type: ignore[return-value]
 

@@ -35,6 +35,7 @@ from moveint.evaluation.measure import selection_error
 from moveint.models.config import JsonConfig
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
+from moveint.training.methods import whole_number
 
 
 @dataclass
@@ -71,10 +72,11 @@ class TrainConfig(JsonConfig):
         def bad(name: str, want: str) -> ConfigError:
             return ConfigError(f"TrainConfig.{name} = {getattr(self, name)!r}: must be {want}")
         def whole(v: object) -> bool:
-            return isinstance(v, int) and not isinstance(v, bool)
-        for name in ("seed", "val_seed"):
+            return whole_number(v) is not None
+        for name in ("seed", "val_seed", "epochs", "patience", "num_threads"):
             if isinstance(getattr(self, name), np.integer):  # e.g. from np.arange: JSON needs int
                 setattr(self, name, int(getattr(self, name)))
+        for name in ("seed", "val_seed"):
             if not whole(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a whole number >= 0")
         if not whole(self.epochs) or self.epochs < 1:
