@@ -124,11 +124,13 @@ def _train_config(args: argparse.Namespace):  # noqa: ANN202
 
 def _check_resume_flags(args: argparse.Namespace) -> None:
     """--resume continues a run as it was configured; a flag asking otherwise is an error."""
+    from moveint.training import TrainConfig
     from moveint.training import checkpoint as ck
 
-    saved = ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {})
-    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {saved.get(k)})"
-             for k, v in _train_flags(args).items() if v != saved.get(k)]
+    # the run's settings with the defaults it took for keys it predates
+    saved = TrainConfig.from_dict(ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {}))
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {getattr(saved, k)})"
+             for k in ck.differing_keys(saved.to_dict(), _train_flags(args))]
     if clash:
         raise ConfigError(f"{args.resume}: --resume continues the run with its own settings; "
                           f"{', '.join(clash)} would change it. Drop the flag(s), or train a new "

@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 import torch
 
-import moveint
 from moveint import activations as acts
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
@@ -348,15 +347,10 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     if (run / ck.CONFIG).exists() and not force:
         raise CheckpointError(f"{run}: already a run directory; choose a new --out or pass "
                               "--force to overwrite it")
-    config = {
-        "method": "moveint", "dataset": info.name, "dims": [cfg.input_dim, cfg.target_dim],
-        "model": cfg.to_dict(), "data": registry.data_record(info),
-        **_stats(dataset, data_dir),
-        "imported": {"file": str(path.resolve()), "sha256": sha256_of(path),
-                     "epoch": _jsonable(obj.get("epoch")),
-                     "args": {k: _jsonable(v) for k, v in args.items()}},
-        "versions": {"moveint": moveint.__version__, "torch": torch.__version__},
-    }
+    config = ck.run_config("moveint", info, cfg.to_dict(), **_stats(dataset, data_dir),
+                           imported={"file": str(path.resolve()), "sha256": sha256_of(path),
+                                     "epoch": _jsonable(obj.get("epoch")),
+                                     "args": {k: _jsonable(v) for k, v in args.items()}})
     ck.save_weights(run / ck.BEST, model.state_dict(), {"source": "moveint import-checkpoint"})
     ck.save_json(run / ck.CONFIG, config)
     return run

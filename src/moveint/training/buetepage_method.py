@@ -35,7 +35,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
 from moveint.datasets.download import sha256_of
 from moveint.datasets.windowing import num_windows
 from moveint.errors import CheckpointError, ConfigError, TrainingDivergedError
@@ -442,13 +442,10 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
         if sc.source is not None:
             human_side |= {"dataset": sc.source, "run": str(
                 Path(hhi_run) if hhi_run is not None else default_hhi_run(run, ds.name, sc.source))}
-        config = {
-            "method": METHOD, "dataset": ds.name, "dims": [info.input_dim, info.target_dim],
-            "model": mcfg.to_dict(), "train": tc.to_dict(), "human_side": human_side,
-            "deviation": _deviation(info, sc),
-            "data": data_record(info),
-            "splits": {"fit": [t.index for t in fit_ds], "val": [t.index for t in val_ds]},
-            "versions": ck.versions()}
+        config = ck.run_config(
+            METHOD, info, mcfg.to_dict(), train=tc.to_dict(), human_side=human_side,
+            deviation=_deviation(info, sc),
+            splits={"fit": [t.index for t in fit_ds], "val": [t.index for t in val_ds]})
         ck.save_json(run / ck.CONFIG, config)
         (run / ck.HISTORY).unlink(missing_ok=True)
         (run / ck.STATE).unlink(missing_ok=True)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -23,7 +23,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
-from moveint.datasets.registry import data_change
+from moveint.datasets.registry import DatasetInfo, data_change, data_record
 from moveint.errors import CheckpointError, DataError, UnsafeFileError, damaged_run_file
 
 CONFIG = "config.json"
@@ -246,6 +246,16 @@ def versions() -> dict[str, str]:
             "numba": nb, "python": platform.python_version(), "cpu": _cpu_name()}
 
 
+def run_config(method: str, info: DatasetInfo, model: dict[str, Any] | None,
+               **extra: Any) -> dict[str, Any]:
+    """The ``config.json`` every run directory starts with, whatever wrote it (the trainers,
+    ``import-checkpoint``): method, dataset, dims, model config, the data file read and its
+    hash, the library builds; ``extra`` adds the writer's own keys (train, splits, ...)."""
+    return {"method": method, "dataset": info.name, "dims": [info.input_dim, info.target_dim],
+            **({"model": model} if model is not None else {}),
+            "data": data_record(info), **extra, "versions": versions()}
+
+
 def _cpu_name() -> str:
     import platform
 
@@ -265,12 +275,18 @@ def check_settings(run: str | os.PathLike, saved: dict[str, Any], asked: dict[st
     Compares the keys both dicts hold (a run written before a setting existed took its default),
     except ``EXECUTION_ONLY``; raises a ``CheckpointError`` listing every difference.
     """
-    diff = [f"{k} {saved[k]!r} (run) vs {v!r} (asked)" for k, v in asked.items()
-            if k in saved and k not in EXECUTION_ONLY and _norm(saved[k]) != _norm(v)]
+    diff = [f"{k} {saved[k]!r} (run) vs {asked[k]!r} (asked)"
+            for k in differing_keys(saved, asked, EXECUTION_ONLY)]
     if diff:
         raise CheckpointError(f"{run} holds a run with other {what}: {'; '.join(diff)}. Re-use "
                               "it only with its own settings, or train into another directory "
                               "(--out)")
+
+
+def differing_keys(a: dict[str, Any], b: dict[str, Any], skip: Collection[str] = ()) -> list[str]:
+    """The keys both dicts hold with other values (compared after a JSON round trip), ``skip``
+    aside, in ``b``'s order: one rule for re-using, resuming and pooling runs."""
+    return [k for k in b if k in a and k not in skip and _norm(a[k]) != _norm(b[k])]
 
 
 def _norm(v: Any) -> Any:

@@ -25,7 +25,6 @@ from moveint.datasets import (
     DatasetInfo,
     InteractionDataset,
     Trajectory,
-    data_record,
     hold_out_rule,
     load,
     split_validation,
@@ -105,11 +104,9 @@ def _fit(dataset: str, run: Path, seed: int, data_dir: str | os.PathLike | None,
             "shrinkage=[n0]).")
     base = dict(input_dim=ds.info.input_dim, target_dim=ds.info.target_dim, dataset=ds.name,
                 window=ds.info.window, **model_kw)
-    config = {"method": "hmm-gmr", "dataset": ds.name,
-              "dims": [ds.info.input_dim, ds.info.target_dim], "train": train,
-              "data": data_record(ds.info),
-              "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
-              "deviation": "", "versions": ck.versions()}
+    config = ck.run_config("hmm-gmr", ds.info, None, train=train,
+                           splits={"fit": [t.index for t in fit], "val": [t.index for t in val]},
+                           deviation="")
     run.mkdir(parents=True, exist_ok=True)
     if not (run / ck.CONFIG).exists():
         ck.save_json(run / ck.CONFIG, config)

@@ -43,7 +43,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, data_record, load, split_validation
+from moveint.datasets import DatasetInfo, InteractionDataset, Trajectory, load, split_validation
 from moveint.datasets.download import sha256_of
 from moveint.datasets.registry import info as dataset_info
 from moveint.datasets.registry import name_of as dataset_name_of
@@ -144,11 +144,8 @@ class _Run:
 
 def _base_config(ds: InteractionDataset, cfg: M.MILDConfig, tr: MILDTrain,
                  fit: InteractionDataset, val: InteractionDataset) -> dict[str, Any]:
-    return {"method": "mild", "dataset": ds.name, "dims": [cfg.input_dim, cfg.target_dim],
-            "stage": cfg.stage, "model": cfg.to_dict(), "train": tr.to_dict(),
-            "data": data_record(ds.info),
-            "splits": {"fit": [t.index for t in fit], "val": [t.index for t in val]},
-            "versions": ck.versions()}
+    return ck.run_config("mild", ds.info, cfg.to_dict(), stage=cfg.stage, train=tr.to_dict(),
+                         splits={"fit": [t.index for t in fit], "val": [t.index for t in val]})
 
 
 def _split(ds: InteractionDataset, tr: MILDTrain) -> tuple[InteractionDataset, InteractionDataset]:

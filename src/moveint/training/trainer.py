@@ -24,7 +24,6 @@ from moveint import activations as acts
 from moveint.datasets import (
     DatasetInfo,
     InteractionDataset,
-    data_record,
     hold_out_rule,
     load,
     split_validation,
@@ -326,13 +325,10 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                        "architecture_taken": inherited}
     if not (run / ck.CONFIG).exists():
         run.mkdir(parents=True, exist_ok=True)
-        ck.save_json(run / ck.CONFIG, {
-            "method": "moveint", "dataset": ds.name, "dims": [model.input_dim, model.target_dim],
-            "model": model.to_dict(),
-            "train": config.to_dict(), "data": data_record(ds.info),
-            "observation_stats": ds.position_stats(),  # training split only (runtime checks)
-            **({"initialised_from": init_record} if init_record else {}),
-            "versions": ck.versions()})
+        ck.save_json(run / ck.CONFIG, ck.run_config(
+            "moveint", ds.info, model.to_dict(), train=config.to_dict(),
+            observation_stats=ds.position_stats(),  # training split only (runtime checks)
+            **({"initialised_from": init_record} if init_record else {})))
         (run / ck.HISTORY).unlink(missing_ok=True)
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,

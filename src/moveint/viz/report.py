@@ -196,7 +196,7 @@ def _seed(rep: RunReport) -> object:
 
 def _differing(a: dict, b: dict, skip: frozenset[str] | set[str] = frozenset()) -> str:
     """``"k a vs b, ..."`` for the keys both dicts hold with other values (``skip`` aside)."""
-    keys = sorted(k for k in a.keys() & b.keys() if k not in skip and a[k] != b[k])
+    keys = sorted(ck.differing_keys(a, b, skip))
     return ", ".join(f"{k} {a[k]} vs {b[k]}" for k in keys)
 
 
