@@ -181,3 +181,17 @@ def test_a_missing_data_file_is_said_once_before_any_method(tmp_path, monkeypatc
     assert err.count("file 'nuisi/traj_data.npz' not found") == 1 and "not compared" not in out
     assert not (tmp_path / "runs").exists()
 
+
+
+def test_one_seed_has_no_spread_across_seeds():
+    """With one seed the std across seeds is undefined: the tables say n/a, not ± 0.000."""
+    from moveint.evaluation.compare import Comparison, format_latex, format_markdown, format_text
+    from moveint.evaluation.reproduce import SeedSummary, format_summary
+
+    one = SeedSummary("reach", 0.05, 0.0, [0.05], None, None)
+    two = SeedSummary("reach", 0.05, 0.01, [0.04, 0.06], None, None)
+    assert one.cell() == "0.050 ± n/a" and two.cell() == "0.050 ± 0.010"
+    assert "0.050 ± n/a" in format_summary("my-demos", "rad^2", [0], [one])
+    c = Comparison("my-demos", "rad^2", [0], {"moveint": [one]}, {}, "own data")
+    for text in (format_text(c), format_markdown(c), format_latex(c)):
+        assert "n/a" in text and "0.000" not in text

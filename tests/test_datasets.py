@@ -288,7 +288,8 @@ def _onehot_labels(trajs, actions):
 
 
 def test_buetepage_actions_from_labels_or_ranges(tmp_path):
-    """Published size: the index ranges (a reordered file is flagged); other sizes: own labels."""
+    """Published size, no published checksum (Bütepage HHI): the index ranges, disagreeing
+    labels flagged; other sizes: the file's own labels."""
     ends_tr, ends_te = formats.RANGES["buetepage"]["train"], formats.RANGES["buetepage"]["test"]
     ranged = np.searchsorted(ends_te, np.arange(ends_te[-1]), side="right")
     train = [_walk(60, seed=i) for i in range(ends_tr[-1])]
@@ -301,6 +302,12 @@ def test_buetepage_actions_from_labels_or_ranges(tmp_path):
     with pytest.warns(UserWarning, match=r"labels of \d+ of 39 trajectories disagree"):
         ds = mds.load("buetepage-hhi", "test", tmp_path)
     np.testing.assert_array_equal(ds.actions, ranged)
+    # a file known not to be the published one takes its labels (below: a reordered YuMi
+    # file); without usable labels, the ranges
+    labels = _onehot_labels(test, ranged[::-1])
+    with pytest.warns(UserWarning, match="its labels are used"):
+        np.testing.assert_array_equal(formats._actions(ends_te, 39, "f", labels), ranged[::-1])
+    np.testing.assert_array_equal(formats._actions(ends_te, 39, "f", None), ranged)
     # a subset (not the published size) takes the file's labels: one-hot per frame or one id
     # per trajectory
     for labels in (_onehot_labels(test[:6], [3, 0, 0, 2, 1, 3]), np.array([3., 0, 0, 2, 1, 3])):
@@ -410,20 +417,24 @@ def test_nuisi_file_at_another_datasets_path_is_refused(data_dir, tmp_path, name
     assert f"moveint data download {name}" in msg
 
 
-def test_other_datasets_counts_are_refused_but_subsets_load(tmp_path):
-    """YuMi's published 32 / 9 at the NuiSI path is another file; 31 / 9 is a subset."""
+def test_other_datasets_file_is_refused_but_subsets_load(data_dir, tmp_path):
+    """YuMi's file (16 columns, per-frame labels, 32 / 9) at the NuiSI path is another dataset's;
+    a NuiSI-layout subset loads, also one that happens to hold 32 / 9 trajectories."""
+    import shutil
+
     (tmp_path / "nuisi").mkdir()
-    labels = {"train_labels": np.arange(32) % 4, "test_labels": np.arange(9) % 4}
-    _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(32)],
-                     [_walk(12, seed=50 + i) for i in range(9)], labels=labels)
+    shutil.copy(data_dir / "buetepage_hr" / "traj_data.npz", tmp_path / "nuisi" / "traj_data.npz")
     with pytest.raises(DataError, match=r"32 train / 9 test trajectories, the published counts of "
-                                        r"buetepage_hr/traj_data.npz \(buetepage-yumi\), not the 33 / 11"):
+                                        r"buetepage_hr/traj_data.npz \(buetepage-yumi; byte for byte"):
         mds.load("nuisi-hhi", "train", tmp_path)
-    labels["train_labels"] = labels["train_labels"][:31]
-    _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(31)],
-                     [_walk(12, seed=50 + i) for i in range(9)], labels=labels)
-    with _unpublished():
-        assert len(mds.load("nuisi-hhi", "train", tmp_path)) == 31
+    for n_train in (32, 31):
+        labels = {"train_labels": np.arange(n_train) % 4, "test_labels": np.arange(9) % 4}
+        _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(n_train)],
+                         [_walk(12, seed=50 + i) for i in range(9)], labels=labels)
+        with _unpublished():
+            ds = mds.load("nuisi-hhi", "train", tmp_path)
+        assert len(ds) == n_train
+        np.testing.assert_array_equal(ds.actions, np.arange(n_train) % 4)
 
 
 def test_per_frame_labels_at_the_nuisi_path_name_the_file(tmp_path):
@@ -462,3 +473,26 @@ def test_empty_trajectory_millimetres_and_fractional_labels_are_named(tmp_path):
     with pytest.raises(DataError, match=r"train_labels\]\[1\] = 0.4: an action id must be a whole"), \
             _unpublished():
         mds.load("nuisi-hhi", "train", tmp_path)
+
+
+def test_a_reordered_yumi_file_is_grouped_by_its_own_labels(data_dir, tmp_path):
+    """Not the published file (another sha256), the published counts, its test trajectories
+    shuffled with their correct one-hot labels: every trajectory keeps its action, so every
+    action keeps its windows (the ranges would have mixed the actions)."""
+    from moveint.datasets.safe_npz import load_npz
+    from moveint.errors import UnpublishedDataWarning
+
+    arrays = load_npz(data_dir / "buetepage_hr" / "traj_data.npz")
+    order = np.random.default_rng(0).permutation(len(arrays["test_data"]))
+    out = dict(arrays, test_data=arrays["test_data"][order], test_labels=arrays["test_labels"][order])
+    (tmp_path / "buetepage_hr").mkdir()
+    np.savez_compressed(tmp_path / "buetepage_hr" / "traj_data.npz", **out)
+    ref = mds.load("buetepage-yumi", "test", data_dir)
+    with pytest.warns(UnpublishedDataWarning), pytest.warns(
+            UserWarning, match=r"labels put \d+ of 9 trajectories under other actions than the "
+                               r"published order .* its labels are used"):
+        ds = mds.load("buetepage-yumi", "test", tmp_path)
+    np.testing.assert_array_equal(ds.actions, ref.actions[order])
+    for a in range(4):
+        assert (sum(len(t.human) for t in ds if t.action == a)
+                == sum(len(t.human) for t in ref if t.action == a))

@@ -170,16 +170,22 @@ def test_import_cli_then_evaluate_and_play(tmp_path, data_dir, capsys, monkeypat
     stats = ck.load_json(tmp_path / "run" / ck.CONFIG)["observation_stats"]
     assert stats == load("nuisi-pepper", "train", data_dir).position_stats()
     import moveint.runtime.original as orig
-    from moveint.errors import DataError
+    from moveint.errors import DataError, DataNotFoundError, MoveintWarning
 
     def absent(*_a, **_k):  # noqa: ANN002, ANN003, ANN202 - the data file is not on this machine
-        raise DataError("not found")
+        raise DataNotFoundError("not found")
+
+    def refused(*_a, **_k):  # noqa: ANN002, ANN003, ANN202 - found, but not a file it can read
+        raise DataError("data/nuisi/traj_data.npz: 32 train / 9 test trajectories ...")
 
     monkeypatch.setattr(orig.registry, "load", absent)
     assert run_cli(["import-checkpoint", str(tmp_path / "orig.pth"), "--out",
                     str(tmp_path / "run2")]) == 0
     assert "convention check: off for this run" in capsys.readouterr().out
     assert "observation_stats" not in ck.load_json(tmp_path / "run2" / ck.CONFIG)
+    monkeypatch.setattr(orig.registry, "load", refused)  # the reason is said, not "not found"
+    with pytest.warns(MoveintWarning, match=r"found but not read: data/nuisi/traj_data.npz: 32 train"):
+        import_checkpoint(tmp_path / "orig.pth", None, tmp_path / "run3")
     monkeypatch.undo()
     result = evaluate(tmp_path / "run", "test", data_dir, save=False)
     assert len(result.scores) == 4 and all(np.isfinite(s.mean) for s in result.scores)
@@ -211,7 +217,7 @@ def test_inconsistent_or_foreign_files_are_refused(tmp_path):
     with pytest.raises(CheckpointError, match="args.latent_dim = 7 but the weights have 5"):
         import_checkpoint(tmp_path / "bad.pth", None, tmp_path / "r1")
     torch.save({"weights": [1, 2]}, tmp_path / "other.pth")
-    with pytest.raises(CheckpointError, match="no 'model' state dict"):
+    with pytest.raises(CheckpointError, match="no state dict under 'model'"):
         import_checkpoint(tmp_path / "other.pth", "nuisi-pepper", tmp_path / "r2")
     (tmp_path / "junk.pth").write_bytes(b"not a checkpoint")
     with pytest.raises(CheckpointError, match="junk.pth"):
@@ -389,6 +395,53 @@ def test_files_that_are_not_checkpoints_get_the_right_diagnosis(tmp_path):
         assert "could execute code" not in str(exc.value), name
 
 
+def test_force_replaces_a_trained_run_entirely(tmp_path):
+    """--force over a run: nothing of the old run (weights, state, history, evaluations, ONNX,
+    TensorBoard) survives to be read as the import's; files moveint did not write stay, named."""
+    from moveint.errors import MoveintWarning
+    from moveint.training import checkpoint as ck
+    from moveint.training import train
+
+    run = train("synthetic", tmp_path / "run", config=__import__("moveint").TrainConfig(epochs=1),
+                progress=False)
+    evaluate(run, "test")
+    (run / "model.onnx").write_bytes(b"old graph")
+    (run / "notes.txt").write_text("mine")
+    assert {"last.safetensors", "state.pt", "history.jsonl", "tb", "eval_test.json"} <= {
+        p.name for p in run.iterdir()}
+    write_original(tmp_path / "o.pth", I=90, O=90, dataset="synthetic")
+    with pytest.raises(CheckpointError, match="--force"):
+        import_checkpoint(tmp_path / "o.pth", "synthetic", run)
+    with pytest.warns(MoveintWarning, match=r"files it did not write are left in place: notes.txt"):
+        import_checkpoint(tmp_path / "o.pth", "synthetic", run, force=True)
+    assert sorted(p.name for p in run.iterdir()) == [ck.CONFIG, ck.BEST, "notes.txt"]
+    assert "imported" in ck.load_json(run / ck.CONFIG)
+
+
+def test_wrapped_or_renamed_state_dicts_import_and_a_directory_is_named(tmp_path):
+    """torch.compile's '_orig_mod.' and DataParallel's 'module.' prefixes, the state dict under
+    'model_state_dict', a 0-d tensor epoch; a run directory given as the file."""
+    model = write_original(tmp_path / "o.pth")
+    state = {f"module._orig_mod.{k}": v for k, v in model.state_dict().items()}
+    args = argparse.Namespace(dataset="NuiSIPepper", activation="LeakyReLU")
+    torch.save({"model_state_dict": state, "epoch": torch.tensor(399), "args": args},
+               tmp_path / "w.pth")
+    ref = load_model(import_checkpoint(tmp_path / "o.pth", None, tmp_path / "r0"))[0]
+    run = import_checkpoint(tmp_path / "w.pth", None, tmp_path / "r1")
+    got = load_model(run)[0]
+    assert all(torch.equal(a, b) for a, b in zip(ref.state_dict().values(),
+                                                 got.state_dict().values(), strict=True))
+    from moveint.training import checkpoint as ck
+
+    assert ck.load_json(run / ck.CONFIG)["imported"]["epoch"] == 399
+    with pytest.raises(CheckpointError, match=r"a directory; pass the checkpoint file itself.*"
+                                              r"moveint evaluate"):
+        import_checkpoint(run, None, tmp_path / "r2")
+    torch.save({"weights": state}, tmp_path / "n.pth")
+    with pytest.raises(CheckpointError, match=r"no state dict under 'model' / 'model_state_dict'"):
+        import_checkpoint(tmp_path / "n.pth", "nuisi-pepper", tmp_path / "r3")
+
+
 def test_args_written_by_hand_are_read_or_named(tmp_path):
     from moveint.errors import MoveintWarning
 
@@ -431,3 +484,23 @@ def test_fine_tuning_an_import_keeps_its_network_and_resume_names_init_from(tmp_
 
     taken = ck.load_json(run / ck.CONFIG)["initialised_from"]["architecture_taken"]
     assert set(taken) == {"activation", "head_activation", "decoder_output_activation"}
+
+
+def test_a_path_inside_args_gets_a_resave_recipe_that_works(tmp_path):
+    """args holding a pathlib.Path is refused (unpickling it is not allowed); the message's
+    recipe, run as printed, gives a file that imports."""
+    import pathlib
+    import re
+
+    model = write_original(tmp_path / "o.pth")
+    args = argparse.Namespace(dataset="NuiSIPepper", activation="LeakyReLU",
+                              results=pathlib.Path("logs/x"))
+    f = tmp_path / "p.pth"
+    torch.save({"model": model.state_dict(), "epoch": 399, "args": args}, f)
+    with pytest.raises(CheckpointError, match="pathlib") as exc:
+        import_checkpoint(f, None, tmp_path / "r")
+    recipe = re.search(r"e\.g\. (ck = .*new_file\))", str(exc.value)).group(1)
+    new_file = tmp_path / "fixed.pth"
+    exec(recipe, {"torch": torch, "f": f, "new_file": new_file})  # noqa: S102 - the printed recipe
+    run = import_checkpoint(new_file, None, tmp_path / "r")
+    assert load_model(run)[0].cfg.dataset == "nuisi-pepper"

@@ -62,24 +62,35 @@ def _labelled_actions(labels: np.ndarray | None, n: int, n_actions: int) -> np.n
 
 
 def _actions(ends: tuple[int, ...], n: int, where: str,
-             labels: np.ndarray | None = None) -> np.ndarray:
-    """Action id per trajectory: the published index ranges (PROTOCOL.md §1: trajectories sorted
-    by action) for a file of the published size, else the file's own labels.
+             labels: np.ndarray | None = None, published: bool = False) -> np.ndarray:
+    """Action id per trajectory.
 
-    The protocol does not use the labels of a published-size file; if they disagree with the
-    ranges, the file may have been reordered, and a warning says so.
+    A file of the published size that is or may be the published one (``published``: its sha256
+    is the registry's, or none is published) takes the published index ranges (PROTOCOL.md §1:
+    trajectories sorted by action), which is what the protocol uses; labels that disagree are
+    warned about. A file known to be another (its sha256 differs) takes its own labels where
+    they are usable: a reordered or re-preprocessed file of the published size is grouped by
+    what it says, not by where the published file had each action. Other sizes take the
+    labels; without usable labels, a file of the published size takes the ranges.
     """
     own = _labelled_actions(labels, n, len(ends))
-    if n == ends[-1]:
-        ranged = np.searchsorted(np.asarray(ends), np.arange(n), side="right")
+    ranged = (np.searchsorted(np.asarray(ends), np.arange(n), side="right") if n == ends[-1]
+              else None)
+    if published and ranged is not None:
         if own is not None and (own != ranged).any():
             warn(f"{where}: the file's labels of {int((own != ranged).sum())} of {n} "
-                 "trajectories disagree with the published action order "
-                 "(PROTOCOL.md §1), which is used. If the file was reordered or "
-                 "re-preprocessed, restore the upstream order.", MoveintWarning)
+                 "trajectories disagree with the published action order (PROTOCOL.md §1), "
+                 "which is used. If the file was reordered or re-preprocessed, restore the "
+                 "upstream order.", MoveintWarning)
         return ranged
     if own is not None:
+        if ranged is not None and (own != ranged).any():
+            warn(f"{where}: the file's labels put {int((own != ranged).sum())} of {n} "
+                 "trajectories under other actions than the published order (PROTOCOL.md §1); "
+                 "its labels are used (a reordered or re-preprocessed file).", MoveintWarning)
         return own
+    if ranged is not None:
+        return ranged
     raise DataError(f"{where}: expected {ends[-1]} trajectories (PROTOCOL.md §1), found {n}, "
                     "and no usable labels (one action id per trajectory, or per-frame one-hot "
                     "arrays) to tell their actions; is this the right file for this dataset?")
@@ -167,7 +178,8 @@ def _split_list(arrays: dict[str, np.ndarray], split: str, path: Path) -> list[n
 
 def nuisi_like(path: Path, arrays: dict[str, np.ndarray], split: str,
                robot: Callable[[np.ndarray], np.ndarray], rate_factor: float | None = None,
-               ranges: tuple[int, ...] | None = None, columns: int = 18) -> list[Trajectory]:
+               ranges: tuple[int, ...] | None = None, columns: int = 18,
+               published: bool = False) -> list[Trajectory]:
     """Two-person skeleton files (NuiSI, Bütepage HHI): columns 0-8 person 1, 9-17 person 2.
 
     ``robot`` maps person 2's (T, 9) resampled positions to robot features. With
@@ -191,7 +203,7 @@ def nuisi_like(path: Path, arrays: dict[str, np.ndarray], split: str,
         actions = labels.astype(int)
     else:
         actions = _actions(ranges, len(trajs), f"{path}[{split}_data]",
-                           arrays.get(f"{split}_labels"))
+                           arrays.get(f"{split}_labels"), published)
     out = []
     for i, (x, a) in enumerate(zip(trajs, actions, strict=True)):
         rec = check_trajectory(x, f"{path}[{split}_data][{i}]", columns, factor=rate_factor,
@@ -213,11 +225,12 @@ def partner_pepper(p2: np.ndarray) -> np.ndarray:
     return pepper_right_arm(p2[:, 0:3], p2[:, 3:6], p2[:, 6:9])
 
 
-def buetepage_yumi(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
+def buetepage_yumi(path: Path, arrays: dict[str, np.ndarray], split: str,
+                   published: bool = False) -> list[Trajectory]:
     """HRI-Yumi: human velocity at 100 Hz, then [pos, vel] and the 7 angles resampled together."""
     trajs = _split_list(arrays, split, path)
     actions = _actions(RANGES["buetepage_hr"][split], len(trajs), f"{path}[{split}_data]",
-                       arrays.get(f"{split}_labels"))
+                       arrays.get(f"{split}_labels"), published)
     out = []
     for i, (x, a) in enumerate(zip(trajs, actions, strict=True)):
         x = check_trajectory(x, f"{path}[{split}_data][{i}]", 16, factor=0.2, metres=9)
@@ -227,7 +240,8 @@ def buetepage_yumi(path: Path, arrays: dict[str, np.ndarray], split: str) -> lis
     return out
 
 
-def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
+def handovers(path: Path, arrays: dict[str, np.ndarray], split: str,
+              published: bool = False) -> list[Trajectory]:
     """Handovers: giver = robot, receiver = human; 6 arm joints, every 4th frame (120 -> 30 Hz)."""
     data = _key(arrays, f"{split}_data", path)
     if data.ndim != 2 or data.shape[0] != 4:
@@ -240,7 +254,7 @@ def handovers(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Tra
         raise DataError(f"{path}[joints]: missing {missing}; found {list(names)}")
     cols = [names.index(j) for j in HANDOVER_USED]
     actions = _actions(RANGES["alap"][split], data.shape[1], f"{path}[{split}_data]",
-                       arrays.get(f"{split}_labels"))  # a subset may add one id per handover
+                       arrays.get(f"{split}_labels"), published)  # a subset may add one id each
     out = []
     for i in range(data.shape[1]):
         where = f"{path}[{split}_data][:, {i}]"

@@ -43,7 +43,9 @@ PARTNER = _arm("partner", ARM)
 YUMI = tuple(f"yumi.joint_{i}_r" for i in range(1, 8))
 
 
-Reader = Callable[[Path, dict[str, np.ndarray], str], list[Trajectory]]  # (file, arrays, split)
+# (file, arrays, split, published=...): published is False only for a file known not to be the
+# published one (its sha256 differs from the registry's); see formats._actions
+Reader = Callable[..., list[Trajectory]]
 
 
 @dataclass(frozen=True)
@@ -76,13 +78,15 @@ _BP = dict(file="buetepage/traj_data.npz", url=f"{UPSTREAM}/buetepage/traj_data.
 
 def _nuisi_reader(robot: Callable[[np.ndarray], np.ndarray], factor: float | None = None,
                   ranges: dict[str, tuple[int, ...]] | None = None) -> Reader:
-    def read(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
+    def read(path: Path, arrays: dict[str, np.ndarray], split: str,
+             published: bool = False) -> list[Trajectory]:
         r = None if ranges is None else ranges[split]
-        return formats.nuisi_like(path, arrays, split, robot, factor, r)
+        return formats.nuisi_like(path, arrays, split, robot, factor, r, published=published)
     return read
 
 
-def _synthetic_reader(path: Path, arrays: dict[str, np.ndarray], split: str) -> list[Trajectory]:
+def _synthetic_reader(path: Path, arrays: dict[str, np.ndarray], split: str,
+                      published: bool = False) -> list[Trajectory]:
     return formats.nuisi_like(path, arrays, split, formats.partner_cartesian)
 
 
@@ -422,22 +426,47 @@ def _file_sizes(spec: DatasetSpec, arrays: dict[str, np.ndarray]) -> tuple[int, 
     return sizes[0], sizes[1]
 
 
+# What each upstream file's arrays look like (PROTOCOL.md §1): columns per frame and the form of
+# its labels, or the handover (4, N) layout. Trajectory counts alone do not tell a subset of one
+# dataset from another dataset's file.
+LAYOUTS = {"nuisi": (18, "per trajectory"), "buetepage": (18, "per frame"),
+           "buetepage_hr": (16, "per frame"), "alap": "handovers"}
+
+
+def _layout(arrays: dict[str, np.ndarray]) -> tuple[int, str] | str | None:
+    """The ``LAYOUTS`` entry the training arrays match in form; None if that cannot be told."""
+    data, labels = arrays.get("train_data"), arrays.get("train_labels")
+    try:
+        if data.ndim == 2 and data.dtype == object and data.shape[0] == 4:
+            return "handovers"
+        first = np.asarray(data[0])
+        if first.ndim != 2:
+            return None
+        if labels is None or len(labels) == 0:
+            return None
+        per_frame = np.asarray(labels[0]).ndim == 2
+    except (AttributeError, IndexError, TypeError, ValueError):
+        return None
+    return int(first.shape[1]), "per frame" if per_frame else "per trajectory"
+
+
 def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
     """Refuse a file that is clearly another dataset's; warn when it is not the published file.
 
     A file whose sha256 is the published one is right by definition. Otherwise, trajectory
     counts that differ from this dataset's published ones but equal another upstream file's on
-    both splits are that file's signature (e.g. NuiSI's 33 / 11 at the Bütepage path, which
-    has the same 18 columns and per-trajectory labels, so nothing else stops it); a subset of
-    the right data (which may define its actions by labels) hitting exactly those counts is
-    unlikely. Any other count loads: subsets are legitimate.
+    both splits, in arrays not laid out as this dataset's (``LAYOUTS``), are that file's
+    signature (e.g. NuiSI's 33 / 11 at the Bütepage path: 18 columns too, but one label per
+    trajectory). A subset of the right data with those counts, laid out as this dataset's,
+    loads: subsets are legitimate.
     """
     info_ = spec.info
     if info_.sha256 is not None and read.sha256 == info_.sha256:
         return
     published, folder = _published_sizes(), _folder(info_)
     sizes = _file_sizes(spec, read.arrays)
-    others = [f for f, n in published.items() if f != folder and n == sizes]
+    ours = _layout(read.arrays) == LAYOUTS.get(folder)
+    others = [f for f, n in published.items() if f != folder and n == sizes and not ours]
     if sizes is not None and published.get(folder) not in (None, sizes) and others:
         other = others[0]
         users = [n for n, s in REGISTRY.items() if _folder(s.info) == other]
@@ -487,6 +516,7 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
     if split not in SPLITS:
         raise DataError(f"unknown split '{split}' for '{name}'; use one of {SPLITS} (the "
                         "validation split is carved from 'train' by split_validation)")
+    published = False
     if spec.generated:
         path, arrays, sha = Path("<synthetic seed=0>"), _synthetic_arrays(0), None
     else:
@@ -496,7 +526,9 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
         read = _read_file(found)
         _check_file(name, spec, found, read)
         path, arrays, sha = found, read.arrays, read.sha256
-    trajectories = spec.reader(path, arrays, split)
+        # no published checksum (Bütepage HHI, Handovers): it may be the upstream file
+        published = spec.info.sha256 is None or sha == spec.info.sha256
+    trajectories = spec.reader(path, arrays, split, published=published)
     if not trajectories:
         raise DataError(f"{path}: split '{split}' holds no trajectory")
     n_actions = len(spec.info.action_names)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from moveint.datasets import load
 from moveint.errors import ConfigError, MoveintError
-from moveint.evaluation.columns import label_width, left, pm, right
+from moveint.evaluation.columns import label_width, left, right
 from moveint.evaluation.paper import DEFAULT_METHODS, PAPER_NAMES, paper_value
 from moveint.evaluation.reproduce import SeedSummary, reproduce
 from moveint.training.methods import method_names
@@ -110,10 +110,6 @@ def _epochs(c: Comparison) -> str:
     return f"{c.epochs} epochs; " if c.epochs is not None else ""
 
 
-def _cell(r: SeedSummary) -> str:
-    return pm(r.mean, r.std)
-
-
 def _paper_value(c: Comparison, action: str, method: str) -> tuple[float, float] | None:
     return None if c.paper_note else paper_value(c.dataset, action, method)
 
@@ -132,7 +128,7 @@ def format_text(c: Comparison) -> str:
     head = left("action", n) + "".join(right(PAPER_NAMES.get(m, m), 34) for m in c.rows)
     lines.append(head)
     for i, a in enumerate(actions):
-        cells = "".join(f"{_cell(rows[i]) + (' [' + _paper(c, a, m) + ']' if shown else ''):>34}"
+        cells = "".join(f"{rows[i].cell() + (' [' + _paper(c, a, m) + ']' if shown else ''):>34}"
                         for m, rows in c.rows.items())
         lines.append(left(a, n) + cells)
     for m, n in c.protocol().items():
@@ -166,7 +162,7 @@ def format_markdown(c: Comparison) -> str:
            "| action | " + " | ".join(PAPER_NAMES.get(m, m) for m in ms) + " |",
            "|---|" + "---|" * len(ms)]
     for i, a in enumerate(actions):
-        out.append(f"| {_md(a)} | " + " | ".join(f"{_cell(c.rows[m][i])} ({_paper(c, a, m)})"
+        out.append(f"| {_md(a)} | " + " | ".join(f"{c.rows[m][i].cell()} ({_paper(c, a, m)})"
                                             for m in ms) + " |")
     out += ([""] + [f"- {m} was given: {n}" for m, n in c.protocol().items()]
             + [f"- {m}: {n}" for m, n in c.notes.items()]
@@ -189,7 +185,7 @@ def format_latex(c: Comparison) -> str:
         best = min(ms, key=lambda m: c.rows[m][i].mean)
         cells = []
         for m in ms:
-            txt = pm(c.rows[m][i].mean, c.rows[m][i].std).replace("±", "$\\pm$")
+            txt = c.rows[m][i].cell().replace("±", "$\\pm$")
             cells.append(rf"\textbf{{{txt}}}" if m == best else txt)
         unit = "cm" if "x100" in c.unit else "rad"  # the paper's row labels
         first = rf"\multirow{{{len(actions)}}}{{*}}{{{_tex(c.dataset)} ({unit})}}" if i == 0 else ""

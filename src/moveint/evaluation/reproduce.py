@@ -28,6 +28,13 @@ class SeedSummary:
     paper: float | None
     original: float | None
 
+    def spread(self) -> str:
+        """The std as tables print it; "n/a" for one seed, which has no spread across seeds."""
+        return num(self.std, self.mean) if len(self.per_seed) > 1 else "n/a"
+
+    def cell(self) -> str:
+        return f"{num(self.mean)} ± {self.spread()}"
+
 
 def run_dir_for(root: Path, dataset: str, seed: int, method: str = "moveint") -> Path:
     return root / name_of(dataset) / f"{method}-seed{seed}"  # a demos file: its name, not its path
@@ -114,7 +121,7 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
     n = label_width(r.action for r in rows)
     if all(r.paper is None and r.original is None for r in rows):  # own data, synthetic
         lines = [head, f"{left('action', n)}{'ours':>18}   per seed"]
-        lines += [f"{left(r.action, n)}{num(r.mean):>9} ± {num(r.std, r.mean):<6}   "
+        lines += [f"{left(r.action, n)}{num(r.mean):>9} ± {r.spread():<6}   "
                   + " ".join(num(v, r.mean) for v in r.per_seed) for r in rows]
         return "\n".join([*lines, note] if note else lines)
     lines = [head, f"{left('action', n)}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
@@ -125,7 +132,7 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
         orig = f"{r.original:.3f}" if r.original is not None else "-"
         oratio = f"{r.mean / r.original:.2f}" if r.original else "-"
         seeds_s = " ".join(num(v, r.mean) for v in r.per_seed)
-        lines.append(f"{left(r.action, n)}{num(r.mean):>9} ± {num(r.std, r.mean):<6}{paper:>9}{ratio:>12}"
+        lines.append(f"{left(r.action, n)}{num(r.mean):>9} ± {r.spread():<6}{paper:>9}{ratio:>12}"
                      f"{orig:>12}{oratio:>11}   {seeds_s}")
     if note:
         lines.append(note)

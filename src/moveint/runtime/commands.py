@@ -40,8 +40,8 @@ def _import(args: argparse.Namespace) -> None:
           f"{m['num_components']} components, activation {m['activation']}, epoch "
           f"{cfg['imported']['epoch']})")
     print("convention check: training position stats stored" if "observation_stats" in cfg else
-          "convention check: off for this run (the dataset's training file was not found; "
-          "pass --data-dir to store its position stats)")
+          "convention check: off for this run (the dataset's training file was not read: not "
+          "found, or refused as said above; pass --data-dir to store its position stats)")
     print(f"next: moveint evaluate {run}  |  moveint play {run} --trajectory 0")
 
 

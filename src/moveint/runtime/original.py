@@ -30,7 +30,7 @@ from moveint import activations as acts
 from moveint.datasets import registry
 from moveint.datasets.base import DatasetInfo
 from moveint.datasets.download import sha256_of
-from moveint.errors import CheckpointError, MoveintError, MoveintWarning, warn
+from moveint.errors import CheckpointError, DataNotFoundError, MoveintError, MoveintWarning, warn
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
 
@@ -108,6 +108,12 @@ def _bad_crc(z: zipfile.ZipFile) -> str | None:
 def load_original(path: str | os.PathLike) -> dict[str, Any]:
     """``torch.load`` the file without executing anything from it (weights_only + Namespace)."""
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(
+            f"{path}: a directory; pass the checkpoint file itself (the original code writes "
+            "e.g. models/final_399.pth)" + (f", or for a moveint run use it as it is: `moveint "
+                                            f"evaluate {path}`" if (path / ck.CONFIG).is_file()
+                                            else ""))
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
     why = _not_a_checkpoint(path)
@@ -134,7 +140,11 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
             f"{path}: refused to load: the file needs objects other than tensors, plain "
             f"containers, numpy scalars and argparse.Namespace{what}, and unpickling them could execute code "
             "from the file. An original MoVEInt checkpoint holds only {model, optimizer, epoch, "
-            "args}; if you trust this file, re-save just those entries.") from exc
+            "args}; if you trust this file, re-save those entries with plain values, e.g. "
+            "ck = torch.load(f, weights_only=False); torch.save({'model': ck['model'], 'epoch': "
+            "int(ck['epoch']), 'args': {k: v if isinstance(v, (int, float, bool, list, tuple)) "
+            "or v is None else str(v) for k, v in vars(ck['args']).items()}}, new_file) (a "
+            "Path or another object inside args becomes its string).") from exc
     except Exception as exc:  # noqa: BLE001 - torch raises KeyError / AssertionError on damage
         raise CheckpointError(f"{path}: not a readable PyTorch checkpoint "
                               f"({type(exc).__name__}: {exc})") from exc
@@ -144,11 +154,27 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
     return obj
 
 
+# where other training scripts keep the state dict when it is not under 'model' (PROTOCOL §7)
+STATE_KEYS = ("model", "model_state_dict", "state_dict")
+# key prefixes of wrapped modules: nn.DataParallel / DistributedDataParallel, torch.compile
+WRAPPER_PREFIXES = ("module.", "_orig_mod.")
+
+
+def _unwrapped(key: str) -> str:
+    while key.startswith(WRAPPER_PREFIXES):
+        key = key.split(".", 1)[1]
+    return key
+
+
 def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
-    state = obj.get("model", obj if all(isinstance(v, torch.Tensor) for v in obj.values()) else None)
+    key = next((k for k in STATE_KEYS if isinstance(obj.get(k), dict)), None)
+    bare = obj if obj and all(isinstance(v, torch.Tensor) for v in obj.values()) else None
+    state = obj[key] if key is not None else bare
     if not isinstance(state, dict) or not state:
-        raise CheckpointError(f"{path}: no 'model' state dict (keys: {sorted(obj)})")
-    if any(str(k).removeprefix("module.").startswith("robot_std.0.") for k in state):
+        raise CheckpointError(f"{path}: no state dict under {' / '.join(map(repr, STATE_KEYS))} "
+                              f"(keys: {sorted(map(str, obj))}); the original code stores it as "
+                              "'model' (PROTOCOL.md §7)")
+    if any(_unwrapped(str(k)).startswith("robot_std.0.") for k in state):
         # moveint's own layout (the original code names a bare Linear 'robot_std'): importing it
         # would switch on the original activations and silently change every prediction
         run = path.parent if (path.parent / ck.CONFIG).exists() else None
@@ -161,7 +187,7 @@ def _state_dict(obj: dict[str, Any], path: Path) -> dict[str, torch.Tensor]:
         if not isinstance(v, torch.Tensor):
             raise CheckpointError(f"{path}: state-dict entry '{k}' is a {type(v).__name__}, "
                                   "not a tensor")
-        k = k.removeprefix("module.")  # saved from nn.DataParallel
+        k = _unwrapped(k)
         out[RENAMES.get(k, k)] = v.detach().to(torch.float32).contiguous()
     peak = {k: float(v.abs().max()) for k, v in out.items() if v.numel()}  # NaN propagates
     bad = [k for k, p in peak.items() if not math.isfinite(p)]
@@ -279,8 +305,8 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
 
 
 def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.generic):  # numpy scalar -> its Python value
-        v = v.item()
+    if isinstance(v, np.generic) or (isinstance(v, torch.Tensor) and v.numel() == 1):
+        v = v.item()  # a numpy scalar or a 0-d tensor (an epoch saved as a tensor): its value
     if isinstance(v, str | int | float | bool) or v is None:
         return v
     if isinstance(v, list | tuple):
@@ -292,7 +318,11 @@ def _stats(dataset: str, data_dir: str | os.PathLike | None) -> dict[str, Any]:
     """The training positions' stats for the runtime's convention check, if the data is here."""
     try:
         return {"observation_stats": registry.load(dataset, "train", data_dir).position_stats()}
-    except MoveintError:  # data not present: the run works, without that check
+    except DataNotFoundError:  # data not here: the run works, without that check
+        return {}
+    except MoveintError as exc:  # found but refused: say why, the run still works without it
+        warn(f"the convention check stays off for this import: its training file was found but "
+             f"not read: {exc}", MoveintWarning)
         return {}
 
 
@@ -347,6 +377,11 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     if (run / ck.CONFIG).exists() and not force:
         raise CheckpointError(f"{run}: already a run directory; choose a new --out or pass "
                               "--force to overwrite it")
+    if force:  # the old run's weights, state, history and evaluations must not outlive it
+        kept = ck.clear_run(run)
+        if kept:
+            warn(f"{run}: --force replaced the run; files it did not write are left in place: "
+                 f"{', '.join(kept[:8])}", MoveintWarning)
     config = ck.run_config("moveint", info, cfg.to_dict(), **_stats(dataset, data_dir),
                            imported={"file": str(path.resolve()), "sha256": sha256_of(path),
                                      "epoch": _jsonable(obj.get("epoch")),

@@ -31,6 +31,22 @@ BEST = "model.safetensors"
 LAST = "last.safetensors"
 STATE = "state.pt"
 HISTORY = "history.jsonl"
+# Everything the library writes into a run directory, for any method (MILD / HMM-GMR hmm.npz,
+# HMM-GMR selection.jsonl, the ONNX export, evaluations, the refit and Bütepage-HHI sub-runs)
+RUN_ARTEFACTS = (CONFIG, BEST, LAST, STATE, HISTORY, "hmm.npz", "selection.jsonl", "model.onnx",
+                 ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
+
+
+def clear_run(run: Path) -> list[str]:
+    """Remove what an earlier run wrote into ``run`` (an explicit overwrite, e.g. ``--force``),
+    so that nothing of it is later read as the new run's; returns the names of the other files,
+    which are left in place."""
+    import shutil
+
+    for pattern in RUN_ARTEFACTS:
+        for p in run.glob(pattern):
+            shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+    return sorted(p.name for p in run.iterdir()) if run.is_dir() else []
 
 
 def _atomic(path: Path, write) -> None:  # noqa: ANN001 - write(tmp_path)

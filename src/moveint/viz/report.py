@@ -181,10 +181,10 @@ def _seed_table(rows: list[SeedSummary], results: list[EvalResult]) -> str:
     for s in rows:
         per = " ".join(num(v, s.mean) for v in s.per_seed)
         if note:
-            out.append([_td(html.escape(s.action)), _td(_pm(s.mean, s.std)), _td(per)])
+            out.append([_td(html.escape(s.action)), _td(s.cell()), _td(per)])
             continue
         p = paper_value(r0.dataset, s.action, r0.method)
-        out.append([_td(html.escape(s.action)), _td(_pm(s.mean, s.std), _cls(s.mean, s.paper)),
+        out.append([_td(html.escape(s.action)), _td(s.cell(), _cls(s.mean, s.paper)),
                     _td(per), _td(_pm(*p) if p else "–"), _td(_ratio(s.mean, s.paper)),
                     _td(_pm(s.original)), _td(_ratio(s.mean, s.original))])
     return _table(head, out, note)
