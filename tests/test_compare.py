@@ -68,6 +68,21 @@ def test_compare_refuses_runs_trained_with_other_settings(tmp_path, capsys):
     assert not (tmp_path / "synthetic" / "table2.json").exists()
 
 
+def test_other_epochs_refuse_the_whole_comparison_and_keep_the_table(tmp_path, capsys):
+    """After a finished compare, --epochs 3 with the same methods: the 2-epoch MoVEInt run is
+    refused before anything trains, and the saved table is not replaced by the methods left
+    (HMM-GMR, which --epochs does not touch, would have been tabulated alone)."""
+    argv = ["compare", "--dataset", "synthetic", "--methods", "hmm-gmr", "moveint", "--seeds",
+            "0", "--out", str(tmp_path), "--jobs", "1"]
+    assert main([*argv, "--epochs", "2"]) == 0
+    table = (tmp_path / "synthetic" / "table2.json").read_text()
+    capsys.readouterr()
+    assert main([*argv, "--epochs", "3"]) == 2
+    assert "epochs 2 (run) vs 3 (asked)" in capsys.readouterr().err
+    assert (tmp_path / "synthetic" / "table2.json").read_text() == table
+    assert json.loads(table)["methods"].keys() == {"hmm-gmr", "moveint"}
+
+
 def test_a_method_that_cannot_run_is_left_out_with_its_reason(tmp_path, monkeypatch):
     import moveint.evaluation.compare as cmp
     from moveint.errors import ConfigError
@@ -195,3 +210,21 @@ def test_one_seed_has_no_spread_across_seeds():
     c = Comparison("my-demos", "rad^2", [0], {"moveint": [one]}, {}, "own data")
     for text in (format_text(c), format_markdown(c), format_latex(c)):
         assert "n/a" in text and "0.000" not in text
+
+
+def test_a_human_side_trained_on_other_data_is_named_beside_the_table(tmp_path):
+    """MILD's / Bütepage's HHI stage on nuisi-hhi for nuisi-pepper (as published): the table
+    says which data it read, which MoVEInt and HMM-GMR are not given."""
+    from moveint.evaluation.compare import _other_data_notes
+    from moveint.training import checkpoint as ck
+
+    runs = {"mild": {"human_model": {"dataset": "nuisi-hhi"}},
+            "buetepage": {"human_side": {"mode": "hhi", "dataset": "nuisi-hhi"}},
+            "own": {"human_side": {"mode": "robot-partner"}},
+            "same": {"human_model": {"dataset": "nuisi-pepper"}}}
+    for name, cfg in runs.items():
+        ck.save_json(tmp_path / name / ck.CONFIG, cfg)
+    for name in ("mild", "buetepage"):
+        (note,) = _other_data_notes([str(tmp_path / name)], "nuisi-pepper")
+        assert "trained on 'nuisi-hhi' training trajectories" in note and "alone" in note
+    assert _other_data_notes([str(tmp_path / "own"), str(tmp_path / "same")], "nuisi-pepper") == set()

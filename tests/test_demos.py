@@ -468,6 +468,12 @@ def test_an_action_without_training_demonstrations_is_noted_in_the_scores(tmp_pa
 
     page = html.unescape(viz.write_report([run], tmp_path / "r.html", figures=False).read_text())
     assert result.unseen_note() in page  # the HTML report says it too
+    from moveint.evaluation.compare import compare, format_text
+
+    with pytest.warns(MoveintWarning):  # compare's own MoVEInt run: the same warnings
+        c = compare(str(path), ["moveint"], [0], tmp_path / "cmp", epochs=1, log=lambda *_: None)
+    assert "no training trajectory of ['push']" in c.notes["moveint"]
+    assert "never saw" in format_text(c)  # and so does compare's table
 
 
 def test_cartesian_command_units_and_a_workspace_box(tmp_path):
@@ -491,3 +497,19 @@ def test_cartesian_command_units_and_a_workspace_box(tmp_path):
     lo, hi = parse_limits(([0, 0, 0, -1, -1, -1], [1, 1, 1, 1, 1, 1]), info)  # per entry: as given
     assert (lo[3:] == -1).all()
     assert command_units(info) == "m (pos), m per frame at 20 Hz (vel)"
+
+
+def test_a_refused_baseline_run_leaves_no_directory_behind(tmp_path):
+    """Bütepage needs every action in training (its one-hot input): refused, and the run
+    directory it would have used is not left half-made (it read as a broken run)."""
+    from moveint.errors import ConfigError
+    from moveint.training.methods import get_method
+
+    rng = np.random.default_rng(4)
+    path = save_demos(tmp_path / "d.npz", "my-demos", [_demo(0, rng) for _ in range(3)],
+                      [_demo(i % 2, rng) for i in range(2)], action_names=["wave", "push"],
+                      human_joints=JOINTS, robot_joints=ROBOT, sample_rate=30)
+    run = tmp_path / "runs" / "buetepage-seed0"
+    with pytest.raises(ConfigError, match=r"action\(s\) \['push'\] have no training"):
+        get_method("buetepage").fit(str(path), run, epochs=1, progress=False)
+    assert not run.exists()

@@ -230,6 +230,14 @@ def test_real_data_fit_beats_the_mean_and_round_trips(tmp_path, data_dir):
                            states=(1, 2), shrinkage=(10.0,)) == run
     with pytest.raises(CheckpointError, match=r"states \[1, 2\] \(run\) vs \[1, 2, 4, 8, 16\]"):
         hgm.fit_hmm_gmr("nuisi-pepper", run, data_dir=data_dir, progress=False)
+    # the report: EM has no epochs, so it says where the selection grid is, not "not found"
+    import html
+
+    from moveint import viz
+
+    page = html.unescape(viz.write_report([run], tmp_path / "r.html", data_dir=data_dir,
+                                          figures=False).read_text())
+    assert "fitted by EM, without epochs" in page and "not found" not in page
 
 
 def test_em_stops_at_the_last_finite_model_when_zero_transitions_strand_a_window():

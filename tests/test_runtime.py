@@ -625,11 +625,22 @@ def test_readme_robot_example_runs(tmp_path):
             assert cmd is not None and np.isfinite(cmd).all()
             sent.append(cmd)
 
+    class Log:
+        def __init__(self) -> None:
+            self.said: list[str] = []
+
+        def warning(self, err: Exception) -> None:
+            self.said.append(str(err))
+
     run = random_run(tmp_path)
-    tracker = [None if t == 12 else f for t, f in enumerate(arm_motion(20))]
+    frames = [None if t == 12 else [0.0] * 8 if t == 15 else f  # a NaN-free gap, a bad frame
+              for t, f in enumerate(arm_motion(24))]
+    tracker = [(f, 10.0 + t / 30) for t, f in enumerate(frames) if t != 18]  # 18: dropped
+    log = Log()
     exec(code.replace('"runs/pepper-s0"', repr(str(run))),  # noqa: S102
-         {"tracker": tracker, "robot": Robot()})
-    assert len(sent) >= 14
+         {"tracker": tracker, "robot": Robot(), "log": log})
+    assert len(sent) >= 16
+    assert len(log.said) == 1 and "expects 9 values" in log.said[0]
 
 
 def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):
@@ -832,6 +843,10 @@ def test_initial_and_reset_commands_respect_limits_and_rate_limit(tmp_path):
     lo, hi = pol.limits
     assert r.clamped and (r.command >= lo).all() and (r.command <= hi).all()
     assert r.command[1] == PEPPER_RIGHT_ARM_LIMITS["RShoulderRoll"][1]
+    pol.reset(command=[0, 0, 0, 0])  # a reset pose outside the limits: clamped, and flagged so
+    assert pol.step(arm_motion(1)[0]).clamped
+    pol.reset(command=[0.5, -0.5, 0.5, 0.5])  # inside: not flagged
+    assert not pol.step(arm_motion(1)[0]).clamped
     pol = ReactivePolicy.from_run(run, FAST[0], max_delta=0.005)
     with pytest.warns(MoveintWarning, match="this first command has none"):  # once per policy
         pol.run(arm_motion(40))

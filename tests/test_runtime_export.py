@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 
 import numpy as np
@@ -10,7 +11,7 @@ import torch
 from test_runtime import arm_motion, assert_steps_without_torch, batch, random_run, run_cli, trained_run
 
 from moveint.datasets import load
-from moveint.errors import CheckpointError, MoveintWarning
+from moveint.errors import CheckpointError, ConfigError, MoveintWarning
 from moveint.runtime import PEPPER_RIGHT_ARM_LIMITS, ReactivePolicy
 from moveint.runtime.export import ONNX_FILE, onnx_metadata
 from moveint.runtime.torch_step import StepModule
@@ -241,3 +242,40 @@ def test_bad_export_limits_are_refused_before_writing(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.startswith("moveint: error:") and match in err and "Traceback" not in err
     assert not (tmp_path / "x.onnx").exists()
+
+
+def test_limits_given_at_export_hold_for_every_backend(tmp_path):
+    """export --limits stores them with the run: numpy / numba / torch clamp to the same as the
+    graph (they used Pepper's table, silently); save_limits sets them without an export; an
+    explicit limits= still overrides for one policy."""
+    from moveint.runtime import save_limits
+    from moveint.runtime.conventions import LIMITS_FILE, run_limits
+    from moveint.runtime.export import export_onnx
+
+    run = random_run(tmp_path, seed=2)
+    assert run_limits(run) == "default"
+    pepper = ReactivePolicy.from_run(run, "numpy").limits
+    export_onnx(run, tmp_path / "c.onnx", limits={"RElbowRoll": (0.1, 0.2)})
+    assert (run / LIMITS_FILE).is_file()
+    for backend in ("numpy", "numba", "torch", "onnx"):
+        kw = {"onnx_path": tmp_path / "c.onnx"} if backend == "onnx" else {}
+        policy = ReactivePolicy.from_run(run, backend, **kw)
+        lo, hi = policy.limits
+        assert (lo[3], hi[3]) == (0.1, 0.2) and np.isneginf(lo[0]), backend
+        assert "RElbowRoll [0.1, 0.2]" in policy.describe().replace("'", "")
+        assert all(0.1 <= r.command[3] <= 0.2 for r in policy.run(arm_motion(40))
+                   if r.command is not None)
+    assert ReactivePolicy.from_run(run, "numpy", limits=None).limits is None
+    # a later default export takes the run's limits, not the dataset's table
+    meta = onnx_metadata(export_onnx(run, tmp_path / "d.onnx"))
+    assert json.loads(meta["moveint.limits"])["RElbowRoll"] == [0.1, 0.2]
+    save_limits(run, "default")
+    lo, hi = ReactivePolicy.from_run(run, "numpy").limits
+    np.testing.assert_array_equal(lo, pepper[0])
+    save_limits(run, None)
+    assert ReactivePolicy.from_run(run, "numpy").limits is None
+    with pytest.raises(ConfigError, match="limits for unknown joint"):
+        save_limits(run, {"elbow": (0, 1)})
+    (run / LIMITS_FILE).write_text("[1, 2]")
+    with pytest.raises(ConfigError, match=r"limits.json: expected \{joint: \[lo, hi\]\} or null"):
+        ReactivePolicy.from_run(run, "numpy")

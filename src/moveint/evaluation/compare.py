@@ -13,23 +13,25 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from moveint.datasets import load
-from moveint.errors import ConfigError, MoveintError
+from moveint.datasets import load, name_of
+from moveint.errors import CheckpointError, ConfigError, MoveintError
 from moveint.evaluation.columns import label_width, left, right
 from moveint.evaluation.paper import DEFAULT_METHODS, PAPER_NAMES, paper_value
-from moveint.evaluation.reproduce import SeedSummary, reproduce
-from moveint.training.methods import method_names
+from moveint.evaluation.reproduce import SeedSummary, check_reusable, reproduce, run_dir_for
+from moveint.training import checkpoint as ck
+from moveint.training.methods import check_plan, method_names
 
 # What each method is given, with the defaults `compare` trains (as published for the
 # baselines; BASELINES.md): a fair reading of the table needs these next to the numbers.
 PROTOCOL = {
-    "moveint": "trained on the training split minus 15 % per action held out for validation, "
-               "the checkpoint picked on it; at test time sees the human windows only",
+    "moveint": "trained on the training split minus round(15 %) of each action's trajectories "
+               "(at least one where an action has 3 or more) held out for validation, the "
+               "checkpoint picked on it; at test time sees the human windows only",
     "mild": "trained on every training trajectory, last epoch; at test time uses the true "
             "action label to pick its HMM (as published)",
     "buetepage": "trained on every training trajectory, last epoch; at test time uses the true "
                  "action one-hot and the ground-truth first robot frame (as published)",
-    "hmm-gmr": "(states, shrinkage) picked on a 15 % validation split, then refit on every "
+    "hmm-gmr": "(states, shrinkage) picked on the same validation split, then refit on every "
                "training trajectory; EM runs to convergence (--epochs does not apply); at test "
                "time sees the human windows only",
 }
@@ -62,15 +64,23 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
             log: Callable[[str], None] = print) -> Comparison:
     """Train what is missing (re-using finished runs), evaluate every seed, summarise.
 
-    A method that cannot run on this dataset (a ``MoveintError``: wiring, data, checkpoint) is
-    left out of the table with its reason as a note; the other methods are still compared.
+    A method that cannot run on this dataset (its wiring or the data's demands, a
+    ``ConfigError`` / ``DataError``) is left out of the table with its reason as a note; the
+    other methods are still compared. Existing runs made with other settings (or damaged) are a
+    ``CheckpointError`` for the whole comparison, raised before anything trains: a table of the
+    remaining methods would replace the saved one.
     """
     methods = list(methods or DEFAULT_METHODS)
     unknown = [m for m in methods if m not in method_names()]
     if unknown:  # before any training: a typo must not cost a run or overwrite a table
         raise ConfigError(f"unknown method(s) {unknown}; choose from {', '.join(method_names())}")
-    seeds = list(seeds if seeds is not None else [0, 1, 2])
+    seeds, epochs = check_plan(seeds if seeds is not None else [0, 1, 2], epochs)
     info = load(dataset, "train", data_dir).info  # a missing or bad file: said once, not per method
+    for m in methods:  # every method's existing runs first: a stale one must not cost a training
+        for s in seeds:
+            run = run_dir_for(Path(root), dataset, s, m)
+            if (run / ck.CONFIG).exists():
+                check_reusable(run, s, epochs, {}, m)
     rows, notes, paper_omitted = {}, {}, ""
     first_error: MoveintError | None = None
     for m in methods:
@@ -78,6 +88,8 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
         try:
             results, summary = reproduce(dataset, seeds, root, epochs, data_dir, jobs, method=m,
                                          log=log)
+        except CheckpointError:
+            raise
         except MoveintError as exc:
             log(f"[{m}] not compared: {exc}")
             notes[m], first_error = f"not compared: {exc}", first_error or exc
@@ -85,6 +97,8 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
         rows[m] = summary
         paper_omitted = paper_omitted or results[0].paper_note()
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
+        dev |= {r.unseen_note().removeprefix("note: ") for r in results if r.unseen}
+        dev |= _other_data_notes([r.run for r in results], info.name)
         if m == "moveint":
             dev |= _selection_notes([r.run for r in results])
         if dev:
@@ -94,11 +108,24 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     return Comparison(info.name, info.error_unit, seeds, rows, notes, paper_omitted, epochs)
 
 
+def _other_data_notes(runs: list[str], dataset: str) -> set[str]:
+    """The data a method's human side was trained on when it is not ``dataset``'s (MILD's and
+    Bütepage's HHI stage for an HRI dataset, as published): a fair reading must know it."""
+    out = set()
+    for r in runs:
+        cfg = ck.load_json(Path(r) / ck.CONFIG)
+        source = ((cfg.get("human_model") or {}).get("dataset")
+                  or (cfg.get("human_side") or {}).get("dataset"))
+        if source and name_of(source) != dataset:
+            out.add(f"its human side (HHI stage) was trained on '{source}' training "
+                    "trajectories, the same recordings with the partner's arm as Cartesian "
+                    "positions, as published; the other methods are given this dataset's alone")
+    return out
+
+
 def _selection_notes(runs: list[str]) -> set[str]:
     """Where PROTOCOL's "the checkpoint picked on it" does not hold: runs whose validation
     split came out empty (own data with < 3 demonstrations of every action)."""
-    from moveint.training import checkpoint as ck
-
     configs = {Path(r).name: ck.load_json(Path(r) / ck.CONFIG) for r in runs}
     empty = [name for name, cfg in configs.items()  # a refit run selects on its "select" run
              if "refit" not in cfg and not (cfg.get("splits") or {}).get("val", [None])]
@@ -123,7 +150,8 @@ def format_text(c: Comparison) -> str:
     actions = [r.action for r in next(iter(c.rows.values()))]
     shown = any(_paper_value(c, a, m) for a in actions for m in c.rows)  # else: no [-] column
     lines = [f"Table II, {c.dataset}; unit {c.unit}; test split; {_epochs(c)}mean ± std across "
-             f"seeds {' '.join(map(str, c.seeds))} of the per-seed means" + ("; [paper]" if shown else "")]
+             f"seeds {' '.join(map(str, c.seeds))} of the per-seed means"
+             + ("; [paper: mean ± std over windows]" if shown else "")]
     n = label_width(actions)
     head = left("action", n) + "".join(right(PAPER_NAMES.get(m, m), 34) for m in c.rows)
     lines.append(head)
@@ -187,12 +215,17 @@ def format_latex(c: Comparison) -> str:
         for m in ms:
             txt = c.rows[m][i].cell().replace("±", "$\\pm$")
             cells.append(rf"\textbf{{{txt}}}" if m == best else txt)
-        unit = "cm" if "x100" in c.unit else "rad"  # the paper's row labels
+        unit = _row_unit(c.unit)
         first = rf"\multirow{{{len(actions)}}}{{*}}{{{_tex(c.dataset)} ({unit})}}" if i == 0 else ""
         end = r" \\ \hline" if i == len(actions) - 1 else rf" \\ \cline{{2-{len(ms) + 2}}}"
         lines.append(f"{first} & {_tex(a)} & " + " & ".join(cells) + end)
     lines.append(r"\end{tabular}")
     return "\n".join(lines) + "\n"
+
+
+def _row_unit(unit: str) -> str:
+    """The label of the dataset's rows: the paper's "cm" / "rad" for its units, else ours."""
+    return {"rad^2": "rad", "x100 (paper's 'cm')": "cm"}.get(unit, unit)
 
 
 def dropped_methods(c: Comparison, stem: str | os.PathLike) -> list[str]:
@@ -217,7 +250,8 @@ def save(c: Comparison, stem: str | os.PathLike) -> list[Path]:
         for m, rows in c.rows.items():
             for r in rows:
                 p = _paper_value(c, r.action, m) or (None, None)
-                w.writerow([c.dataset, m, r.action, f"{r.mean:.6g}", f"{r.std:.6g}",
+                std = f"{r.std:.6g}" if len(r.per_seed) > 1 else ""  # one seed: no spread
+                w.writerow([c.dataset, m, r.action, f"{r.mean:.6g}", std,
                             " ".join(f"{v:.6g}" for v in r.per_seed), p[0], p[1], c.unit])
     paths[2].write_text(format_markdown(c))
     paths[3].write_text(format_latex(c))

@@ -11,6 +11,7 @@ from moveint.runtime.conventions import (
     RateConvention,
     offline_resample_step,
     rate_convention,
+    save_limits,
 )
 from moveint.runtime.plausibility import ConventionWarning
 from moveint.runtime.policy import BACKENDS, PolicyOptions, ReactivePolicy, StepResult, TimingWarning
@@ -35,4 +36,5 @@ def import_checkpoint(*args, **kwargs):  # noqa: ANN002, ANN003, ANN201 - lazy: 
 __all__ = ["BACKENDS", "PEPPER_RIGHT_ARM_LIMITS", "SKELETON_JOINTS", "BodyFrame",
            "ConventionWarning", "ObservationError", "PolicyOptions", "RateConvention",
            "ReactivePolicy", "StepResult", "TimingWarning",
-           "export_onnx", "import_checkpoint", "offline_resample_step", "rate_convention"]
+           "export_onnx", "import_checkpoint", "offline_resample_step", "rate_convention",
+           "save_limits"]

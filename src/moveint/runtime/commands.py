@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from moveint.errors import CheckpointError, ConfigError
+from moveint.runtime.conventions import LIMITS_FILE
 
 
 def _play(args: argparse.Namespace) -> None:
@@ -56,6 +58,9 @@ def _export(args: argparse.Namespace) -> None:
           f"components, h_new){'' if args.no_check else '; onnxruntime matches PyTorch'}")
     print("  command = the first predicted frame clamped to the joint limits (if the dataset has "
           "them); smoothing, max_delta and gap filling are the caller's (docs/runtime.md)")
+    if args.limits != "default":
+        print(f"  these limits are stored with the run ({Path(args.run_dir) / LIMITS_FILE}): every "
+              "backend of ReactivePolicy.from_run clamps to them")
     print(f"use it: ReactivePolicy.from_run({str(args.run_dir)!r}, backend='onnx'"
           f"{'' if args.out is None else f', onnx_path={str(path)!r}'})")
     _warn_unfinished(args.run_dir)
@@ -113,9 +118,11 @@ def add_commands(sub: argparse._SubParsersAction, data_dir_parent: argparse.Argu
     ex.add_argument("--no-check", action="store_true",
                     help="skip the onnxruntime-vs-PyTorch check after writing")
     ex.add_argument("--limits", default="default",
-                    help="joint limits the graph clamps `command` to: 'default' (Pepper's table "
-                         "for Pepper datasets, none otherwise), 'none', or JSON "
-                         "'{\"NAME\": [lo, hi], ...}' with NAME from the run's robot layout "
-                         "(e.g. RElbowRoll for Pepper, robot.joint_1 for own demonstrations; "
-                         "`moveint data info DATASET` lists them)")
+                    help="joint limits the graph clamps `command` to: 'default' (the run's stored "
+                         "limits, else Pepper's table for Pepper datasets, none otherwise), "
+                         "'none', or JSON '{\"NAME\": [lo, hi], ...}' with NAME from the run's "
+                         "robot layout (e.g. RElbowRoll for Pepper, robot.joint_1 for own "
+                         "demonstrations; `moveint data info DATASET` lists them). Given "
+                         "limits are also stored with the run (RUN_DIR/limits.json), for every "
+                         "backend of ReactivePolicy.from_run")
     ex.set_defaults(func=_export)

@@ -20,10 +20,13 @@ synthetic          30 Hz       30 Hz           as NuiSI
 
 from __future__ import annotations
 
+import json
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
+from pathlib import Path
 
 import numpy as np
 
@@ -163,6 +166,56 @@ def default_limits(info: DatasetInfo) -> tuple[np.ndarray, np.ndarray] | None:
         hi = np.array([PEPPER_RIGHT_ARM_LIMITS[j][1] for j in PEPPER_JOINTS])
         return lo, hi
     return None
+
+
+# The run's own joint limits (written by ``save_limits`` / ``moveint export --limits``): the
+# default of every backend of ``ReactivePolicy.from_run`` and of the export.
+LIMITS_FILE = "limits.json"
+
+
+def limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | None) -> str:
+    """{joint: [lo, hi]} with null for an unbounded side (JSON has no infinity); "null" without
+    limits, so the text is always valid JSON."""
+    if lims is None:
+        return "null"
+    lo, hi = ([float(v) if np.isfinite(v) else None for v in a] for a in lims)
+    return json.dumps({n: [a, b] for n, a, b in zip(names, lo, hi, strict=True)})
+
+
+def run_limits(run_dir: str | os.PathLike) -> object:
+    """The limits stored with the run (``LIMITS_FILE``; None: stored as 'no limits'), or
+    "default" (the dataset's table, e.g. Pepper's) when the run stores none."""
+    path = Path(run_dir) / LIMITS_FILE
+    if not path.is_file():
+        return "default"
+    try:
+        value = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: not readable JSON ({exc}); write it again with "
+                          "moveint.runtime.save_limits(run, limits), or delete it") from exc
+    if value is not None and not isinstance(value, dict):
+        raise ConfigError(f"{path}: expected {{joint: [lo, hi]}} or null, found {value!r}; "
+                          "write it again with moveint.runtime.save_limits(run, limits)")
+    return value if value is None else {k: tuple(v) if isinstance(v, list) else v
+                                        for k, v in value.items()}
+
+
+def save_limits(run_dir: str | os.PathLike, limits: object,
+                info: DatasetInfo | None = None) -> Path:
+    """Store ``limits`` (any ``PolicyOptions.limits`` form, checked against the run's robot
+    layout) with the run: the default of every backend of ``ReactivePolicy.from_run`` and of
+    ``moveint export`` from then on. None stores "no limits"; returns the file."""
+    if info is None:
+        from moveint.datasets import registry
+        from moveint.runtime.weights import read_config
+
+        info = registry.info_for_run(read_config(run_dir))
+    lims = parse_limits(limits, info)
+    path = Path(run_dir) / LIMITS_FILE
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(limits_json(tuple(info.robot_layout), lims) + "\n")
+    os.replace(tmp, path)
+    return path
 
 
 def parse_limits(limits: object, info: DatasetInfo) -> tuple[np.ndarray, np.ndarray] | None:

@@ -28,7 +28,7 @@ import numpy as np
 
 from moveint.datasets.download import sha256_of
 from moveint.errors import CheckpointError
-from moveint.runtime.conventions import parse_limits
+from moveint.runtime.conventions import limits_json, parse_limits, run_limits, save_limits
 from moveint.runtime.weights import WEIGHTS, read_config
 
 ONNX_FILE = "model.onnx"
@@ -49,8 +49,10 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
                 check: bool = True, *, limits: Any = "default") -> Path:
     """Write the run's one-step model to ``out`` (default ``RUN_DIR/model.onnx``); returns it.
 
-    ``limits`` (as ``PolicyOptions.limits``; default: Pepper's table for Pepper datasets) are
-    the joint limits the graph clamps its ``command`` output to. With ``check`` (and
+    ``limits`` (as ``PolicyOptions.limits``) are the joint limits the graph clamps its
+    ``command`` output to. "default": the run's stored limits (``save_limits``), else the
+    dataset's table (Pepper's for Pepper). Limits given explicitly are also stored with the run,
+    so that every backend of ``ReactivePolicy.from_run`` clamps to the same. With ``check`` (and
     onnxruntime installed) the file is run once against PyTorch on a random window and state; a
     mismatch above 1e-4 raises.
     """
@@ -65,7 +67,8 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     run = Path(run_dir)
     model, cfg = load_model(run)
     info = registry.info_for_run(cfg)
-    lims = parse_limits(limits, info)
+    given = not (isinstance(limits, str) and limits == "default")
+    lims = parse_limits(limits if given else run_limits(run), info)
     # The output keeps the name `command` and is made safe to send (clamped) rather than renamed:
     # the clamp is stateless, so graph and ReactivePolicy (which clamps last) agree on it; the
     # stateful stages cannot live in a one-step graph without extra state inputs, so their
@@ -105,6 +108,8 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     onnx.checker.check_model(proto)
     onnx.save(proto, str(tmp))
     os.replace(tmp, dest)
+    if given:  # the run's limits from now on, for every backend (not only this graph)
+        save_limits(run, limits, info)
     if check:
         try:
             import onnxruntime  # noqa: F401
@@ -127,15 +132,6 @@ def command_units(info: Any) -> str:
     if not info.robot_is_cartesian or "vel" in u:
         return u
     return f"{u} (pos), {u} per frame at {info.sample_rate:g} Hz (vel)"
-
-
-def _limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | None) -> str:
-    """{joint: [lo, hi]} with null for an unbounded side (JSON has no infinity); "null" without
-    limits, so the entry is always valid JSON."""
-    if lims is None:
-        return "null"
-    lo, hi = ([float(v) if np.isfinite(v) else None for v in a] for a in lims)
-    return json.dumps({n: [a, b] for n, a, b in zip(names, lo, hi, strict=True)})
 
 
 def _command_doc(info: Any, lims: tuple[np.ndarray, np.ndarray] | None) -> str:
@@ -173,7 +169,7 @@ def _metadata(cfg: dict[str, Any], info: Any, mc: Any, H: int,
         "moveint.human_units": info.human_units,
         "moveint.robot_layout": json.dumps(list(info.robot_layout)),
         "moveint.robot_units": command_units(info),
-        "moveint.limits": _limits_json(tuple(info.robot_layout), lims),
+        "moveint.limits": limits_json(tuple(info.robot_layout), lims),
         "moveint.command": _command_doc(info, lims),
         "moveint.h_init": "zeros at the start of every interaction",
         "moveint.stream": (f"run the graph only once the window holds {mc.window} model frames "

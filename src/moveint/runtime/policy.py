@@ -38,6 +38,7 @@ from moveint.runtime.conventions import (
     parse_limits,
     position_layout,
     rate_convention,
+    run_limits,
 )
 from moveint.runtime.fastops import all_finite, max_joint_step, post_command
 from moveint.runtime.features import FeatureStream
@@ -143,7 +144,9 @@ class PolicyOptions:
     resample_step: float | tuple[int, int] | None = None  # input frames per model frame override
     start_threshold: float | None = None  # m: wait until a joint moved this far from frame 0
     smoothing: float = 0.0  # exponential smoothing of the command: c = s c_prev + (1 - s) raw
-    limits: Any = "default"  # "default" (Pepper table for Pepper), None, {joint: (lo, hi)}, (lo, hi)
+    # "default": in from_run the run's stored limits (save_limits / export --limits), else the
+    # dataset's table (Pepper's for Pepper); None; {joint: (lo, hi)}; (lo, hi)
+    limits: Any = "default"
     max_delta: float | Sequence[float] | None = None  # max command change per model step
     max_gap: int = 5  # missing input frames filled by interpolation; longer gaps restart
     # m/s: a frame whose joint moved faster than this since the last good frame is a tracker
@@ -272,10 +275,12 @@ class ReactivePolicy:
         self.limits = parse_limits(opts.limits, info)
         self.max_delta = (None if opts.max_delta is None else
                           self._vector(opts.max_delta, "max_delta", scalar_ok=True))
-        self.initial_command, self._initial_clamped = (
+        self.initial_command, initial_clamped = (
             (None, False) if opts.initial_command is None else
             self._command_arg(opts.initial_command, "initial_command", " (it is sent before the "
                               "first prediction)"))
+        # a caller-given command that clamping changed: flagged while it is the one held
+        self._clamped_given = self.initial_command if initial_clamped else None
         self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
                            else BodyFrame(origin=default_origin(info.name)))  # own copy: state
         self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
@@ -330,8 +335,10 @@ class ReactivePolicy:
         step, cfg = _make_backend(backend, run, weights, onnx_path)
         info = registry.info_for_run(cfg)
         exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
-        if exported is not None and "limits" not in options:  # the limits chosen at export
-            opts = dataclasses.replace(opts, limits=json.loads(exported))
+        if "limits" not in options:  # the limits chosen at export, else those stored with the
+            # run (save_limits; export stores its own there too), else the dataset's table
+            opts = dataclasses.replace(opts, limits=json.loads(exported) if exported is not None
+                                       else run_limits(run))
         policy = cls(step, info, cfg["model"], opts, cfg.get("observation_stats"))
         if exported is not None and "limits" in options:
             with warnings.catch_warnings():  # the file's limits were checked when exported
@@ -354,7 +361,8 @@ class ReactivePolicy:
         robot's current command (e.g. its joint angles now) to hold and move from instead.
         """
         if command is not None:
-            self._cmd = self._command_arg(command, "reset(command=...)")[0]
+            self._cmd, clamped = self._command_arg(command, "reset(command=...)")
+            self._clamped_given = self._cmd if clamped else None
         elif self._cmd is None:
             self._cmd = self.initial_command
         self._stream.reset()
@@ -719,8 +727,8 @@ class ReactivePolicy:
     def _result(self, status: str, held: bool = False, updated: bool = False,
                 clamped: bool = False, rate_limited: bool = False, reason: str = "",
                 filled: int = 0, restarted: bool = False) -> StepResult:
-        if self._initial_clamped and self._cmd is self.initial_command:  # nothing predicted yet
-            clamped = True  # the initial command it carries was clamped to the limits
+        if self._cmd is not None and self._cmd is self._clamped_given:  # nothing predicted yet
+            clamped = True  # the command given (initial / reset) was clamped to the limits
         return StepResult(self._cmd, status, self._started,
                           self._started and self._stream.model_frames < self.window, held,
                           updated, self._frame, self._steps, filled, restarted, clamped,

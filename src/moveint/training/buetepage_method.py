@@ -353,20 +353,30 @@ def _hri_step(model: Buetepage, beta: float) -> StepFn:
 # ----------------------------------------------------------------------------------------------
 @contextlib.contextmanager
 def _locked(run: Path) -> Iterator[None]:
-    """Exclusive lock on the run directory (a 2nd process would corrupt the checkpoints)."""
+    """Exclusive lock on the run directory (a 2nd process would corrupt the checkpoints).
+
+    A directory it made for a run refused before its config.json was written is removed again:
+    left behind, it reads as a broken run (``moveint report runs/X/*-seed0``)."""
+    made = not run.exists()
     run.mkdir(parents=True, exist_ok=True)
-    if fcntl is None:
-        yield
-        return
-    with open(run / ".lock", "w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            raise CheckpointError(f"{run} is being trained by another process") from exc
-        try:
+    try:
+        if fcntl is None:
             yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
+            return
+        with open(run / ".lock", "w") as f:
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as exc:
+                raise CheckpointError(f"{run} is being trained by another process") from exc
+            try:
+                yield
+            finally:
+                fcntl.flock(f, fcntl.LOCK_UN)
+    finally:
+        if made and not (run / ck.CONFIG).exists():
+            (run / ".lock").unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # not empty: keep what is there
+                run.rmdir()
 
 
 def _trim_history(run: Path, stages: tuple[str, ...], done: int, epoch: int) -> None:

@@ -96,10 +96,14 @@ def analyse_run(run: str | os.PathLike, split: str = "test",
     method = str(cfg.get("method", "moveint"))
     result = result_for(run, cfg, ds, [o["robot"] for o in outs], data_dir, source)
     rep = RunReport(run, cfg, result)
-    try:
-        rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
-    except MoveintError as exc:
-        rep.curves_note = str(exc)
+    if method == "hmm-gmr":  # fitted by EM per grid point, no epochs: selection.jsonl instead
+        rep.curves_note = ("HMM-GMR is fitted by EM, without epochs: no training curves "
+                           f"(its grid of validation errors is in {run / 'selection.jsonl'})")
+    else:
+        try:
+            rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
+        except MoveintError as exc:
+            rep.curves_note = str(exc)
     if figures:
         actions = ds.actions
         for a, name in enumerate(ds.info.action_names):
@@ -332,10 +336,13 @@ def render_html(reports: list[RunReport], title: str = "moveint report") -> str:
             parts.append(f"<p class='note'>{html.escape(rep.curves_note)}</p>")
         if rep.figures:
             parts.append("<h3>One trajectory per action (the paper's Fig. 4 layout)</h3>")
+        extra = (", mixture components green / magenta / orange" if r.method == "moveint" else
+                 "; a weights panel, where shown, holds the method's per-step weights (HMM "
+                 "state probabilities for MILD and HMM-GMR), not mixture components")
         for action, caption, png in rep.figures:
             parts.append(f"<figure>{_img(png, f'{r.dataset} {action}')}<figcaption>"
                          f"{html.escape(caption)}. Human red, generated robot blue, ground truth "
-                         "black, mixture components green / magenta / orange.</figcaption></figure>")
+                         f"black{extra}.</figcaption></figure>")
     parts.append("</body></html>\n")
     return "\n".join(parts)
 
