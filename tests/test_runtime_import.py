@@ -406,6 +406,7 @@ def test_force_replaces_a_trained_run_entirely(tmp_path):
                 progress=False)
     evaluate(run, "test")
     (run / "model.onnx").write_bytes(b"old graph")
+    (run / "limits.json").write_text("null")  # the old robot's limits
     (run / "notes.txt").write_text("mine")
     assert {"last.safetensors", "state.pt", "history.jsonl", "tb", "eval_test.json"} <= {
         p.name for p in run.iterdir()}

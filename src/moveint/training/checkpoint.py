@@ -32,9 +32,10 @@ LAST = "last.safetensors"
 STATE = "state.pt"
 HISTORY = "history.jsonl"
 # Everything the library writes into a run directory, for any method (MILD / HMM-GMR hmm.npz,
-# HMM-GMR selection.jsonl, the ONNX export, evaluations, the refit and Bütepage-HHI sub-runs)
+# HMM-GMR selection.jsonl, the ONNX export and the runtime's limits.json, evaluations, the refit
+# and Bütepage-HHI sub-runs)
 RUN_ARTEFACTS = (CONFIG, BEST, LAST, STATE, HISTORY, "hmm.npz", "selection.jsonl", "model.onnx",
-                 ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
+                 "limits.json", ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
 
 
 def clear_run(run: Path) -> list[str]:
