@@ -195,3 +195,23 @@ def test_delimiter_is_the_one_that_splits_the_header_most(tmp_path):
     _write(path, human, robot, sep=" ")
     with pytest.raises(DataError, match=r"semi\.csv: the header is one column .*seems to use ' '"):
         read_csv(path, JOINTS, ROBOT)
+
+
+def test_a_time_column_that_disagrees_with_the_rate_is_warned_about(tmp_path):
+    """The files' time column says 30 Hz: --rate 100 is warned about (velocities and windows
+    would assume 100 Hz), naming the rate to use; 30 Hz, or the column in milliseconds, is not."""
+    from moveint.datasets.csv_demos import csv_to_demos
+    from moveint.errors import MoveintWarning
+
+    _folder(tmp_path / "d")
+    kw = dict(name="d", human_joints=JOINTS, robot_joints=ROBOT)
+    with pytest.warns(MoveintWarning, match=r"time columns of 7 of 7 file\(s\) say another frame "
+                                            r"rate than --rate 100 Hz: .*take0.csv \(30 Hz\).*"
+                                            r"--rate 30"):
+        csv_to_demos(tmp_path / "d", tmp_path / "a.npz", sample_rate=100, **kw)
+    csv_to_demos(tmp_path / "d", tmp_path / "b.npz", sample_rate=30, **kw)  # no warning
+    for f in (tmp_path / "d").rglob("*.csv"):  # the same stamps in milliseconds
+        lines = f.read_text().splitlines()
+        f.write_text("\n".join([lines[0]] + [f"{float(ln.split(',')[0]) * 1000:.1f},"
+                                             + ln.split(",", 1)[1] for ln in lines[1:]]) + "\n")
+    csv_to_demos(tmp_path / "d", tmp_path / "c.npz", sample_rate=30, **kw)

@@ -12,7 +12,7 @@ import pytest
 
 from moveint.datasets import info_for_run, load, save_demos
 from moveint.datasets.transforms import with_velocity
-from moveint.errors import CheckpointError, DataChangedWarning, DataError
+from moveint.errors import CheckpointError, ConfigError, DataChangedWarning, DataError
 from moveint.evaluation.evaluate import evaluate
 from moveint.runtime import ReactivePolicy
 from moveint.training import TrainConfig, train
@@ -185,6 +185,18 @@ def test_train_evaluate_and_deploy_without_the_registry(tmp_path):
     policy = ReactivePolicy.from_run(run)
     out = policy.step(np.zeros(9))
     assert out is not None
+    # a tracker skeleton needs the BodyFrame the demonstrations were made with: NuiSI's by
+    # default would be another convention for them
+    skel = {"right_shoulder": [0, -0.2, 0], "right_elbow": [0, -0.3, -0.2],
+            "right_wrist": [0.2, -0.3, -0.2], "left_shoulder": [0, 0.2, 0]}
+    with pytest.raises(ConfigError, match=r"own demonstrations are in the frame they were "
+                                          r"recorded in, with the joints human.shoulder, "
+                                          r"human.elbow, human.wrist\. Use step\(\)"):
+        policy.step_skeleton(skel)
+    from moveint.runtime import BodyFrame
+
+    named = ReactivePolicy.from_run(run, body_frame=BodyFrame("right_shoulder"))
+    assert named.step_skeleton(skel).status == "warming_up"
     with pytest.raises(DataError, match=r"that file is not there.*--dataset PATH\.npz"):
         evaluate(run)
     again = evaluate(run, dataset=str(moved))

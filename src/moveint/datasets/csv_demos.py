@@ -13,7 +13,9 @@ skipped; "name order" compares numbers as numbers (``rec2`` before ``rec10``).
 Each CSV has a header row and one row per frame, both agents sampled together. Columns are
 picked by name: a human joint ``J`` is the three columns ``J_x, J_y, J_z`` (also ``J.x``,
 ``J x``, ``J/x``; any case); a robot joint is one column ``J`` (angles) or three like a human
-joint (``robot_kind="cartesian"``). Other columns (time stamps, flags) are ignored. Blank
+joint (``robot_kind="cartesian"``). A time column (``time``, ``t``, ``timestamp``, ``stamp``;
+seconds or milliseconds) is only checked against ``sample_rate``: a mismatch is warned about,
+as the velocities and windows assume ``sample_rate``. Other columns (flags) are ignored. Blank
 lines are skipped; with ``;`` or tab as the delimiter a decimal comma (``0,25``) is read as a
 decimal point.
 The standard library's ``csv`` reads the files: they are small, and a hand-made error naming
@@ -34,6 +36,8 @@ from moveint.datasets.demos import ROBOT_KINDS, Demo, save_demos
 from moveint.errors import DataError, MoveintWarning, warn
 
 _SEPARATORS = ("_", ".", " ", "/", "")
+TIME_COLUMNS = ("time", "t", "timestamp", "stamp", "time_s", "time [s]", "time (s)", "time_ms")
+RATE_TOLERANCE = 0.1  # a time column more than 10 % off sample_rate is warned about
 
 
 def _norm(name: str) -> str:
@@ -99,8 +103,10 @@ def _filled(cells: Sequence[str]) -> int:
 
 
 def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints: Sequence[str],
-             robot_kind: str = "joints") -> tuple[np.ndarray, np.ndarray]:
-    """One demonstration file -> human (T, 3 Jh) and robot (T, Jr or 3 Jr) float64 arrays."""
+             robot_kind: str = "joints", *, with_time: bool = False
+             ) -> tuple[np.ndarray, np.ndarray] | tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """One demonstration file -> human (T, 3 Jh) and robot (T, Jr or 3 Jr) float64 arrays;
+    ``with_time``: also its time column (T,) as written (None without a numeric one)."""
     path = Path(path)
     try:
         raw = path.read_bytes()
@@ -153,7 +159,44 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
         raise DataError(f"{path}: row {t + 2}, column '{names[used[k]]}' is "
                         f"{data[t, k]} ({int(bad.any(axis=1).sum())} frame(s) affected); fill or "
                         "cut the gaps (e.g. interpolate tracking drop-outs) before importing")
-    return data[:, :len(h_cols)], data[:, len(h_cols):]
+    human, robot = data[:, :len(h_cols)], data[:, len(h_cols):]
+    if not with_time:
+        return human, robot
+    col = next((header[c] for c in TIME_COLUMNS if c in header), None)
+    try:  # a time column is optional: one that does not parse is not checked
+        stamps = None if col is None else np.array(
+            [float(r[col].strip().replace(",", ".") if decimal_comma else r[col]) for r in rows[1:]])
+    except (ValueError, IndexError):
+        stamps = None
+    return human, robot, stamps
+
+
+def stamp_rate(stamps: np.ndarray) -> float | None:
+    """1 / the median interval of a time column (Hz if it is in seconds); None if it cannot
+    tell (fewer than 3 frames, non-finite or non-increasing stamps)."""
+    dt = np.diff(stamps)
+    if len(dt) < 2 or not np.isfinite(dt).all() or np.median(dt) <= 0:
+        return None
+    return 1.0 / float(np.median(dt))
+
+
+def _check_rates(stamped: dict[str, float], sample_rate: float) -> None:
+    """Warn when the files' time columns say another rate than ``sample_rate``."""
+    if not (np.isfinite(sample_rate) and sample_rate > 0):
+        return  # save_demos names a bad sample_rate
+    off = {}
+    for p, rate in stamped.items():
+        # seconds or milliseconds: whichever is near sample_rate is the file's unit
+        best = min((rate, rate * 1000.0), key=lambda r: abs(np.log(r / sample_rate)))
+        if abs(best / sample_rate - 1) > RATE_TOLERANCE:
+            off[p] = rate
+    if off:
+        shown = ", ".join(f"{p} ({r:.3g} Hz)" for p, r in list(off.items())[:3])
+        median = sorted(off.values())[len(off) // 2]
+        warn(f"the time columns of {len(off)} of {len(stamped)} file(s) say another frame rate "
+             f"than --rate {sample_rate:g} Hz: {shown}{', ...' if len(off) > 3 else ''}. The "
+             "velocities and windows assume --rate; if the files are right, import again with "
+             f"--rate {median:.3g} (sample_rate={median:.3g} in Python)", MoveintWarning)
 
 
 def _natural(path: Path, root: Path) -> list[object]:
@@ -235,12 +278,19 @@ def csv_to_demos(directory: str | os.PathLike, out: str | os.PathLike, *, name: 
         raise DataError(f"{root}: no training demonstrations for action(s) {missing}")
     demos: dict[str, list[Demo]] = {}
     sources: dict[str, list[str]] = {}
+    stamped: dict[str, float] = {}  # file -> the rate its time column says
     for split in ("train", "test"):
         demos[split], sources[split] = [], []
         for action in names:
             for p in files[split].get(action, []):
-                demos[split].append((*read_csv(p, human_joints, robot_joints, robot_kind), action))
+                human, robot, stamps = read_csv(p, human_joints, robot_joints, robot_kind,
+                                                with_time=True)
+                demos[split].append((human, robot, action))
                 sources[split].append(str(p))
+                rate = None if stamps is None else stamp_rate(stamps)
+                if rate is not None:
+                    stamped[str(p)] = rate
+    _check_rates(stamped, sample_rate)
     return save_demos(out, name, demos["train"], demos["test"], action_names=names,
                       human_joints=human_joints, robot_joints=robot_joints,
                       sample_rate=sample_rate, robot_kind=robot_kind, sources=sources,

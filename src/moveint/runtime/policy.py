@@ -440,6 +440,16 @@ class ReactivePolicy:
         if self.n_pos != 9:
             raise ObservationError(f"{self.info.name}: step_skeleton supports the right-arm "
                                    f"layout (9 positions); this dataset takes {self.n_pos}")
+        if self.options.body_frame is None and self.info.name not in registry.names():
+            # own demonstrations are in the frame they were recorded in, with their own joints:
+            # a NuiSI-like body frame by default would feed the model another convention
+            raise ConfigError(
+                f"{self.info.name}: step_skeleton normalises a tracker skeleton with a BodyFrame "
+                "(NuiSI's by default), but own demonstrations are in the frame they were "
+                f"recorded in, with the joints "
+                f"{', '.join(dict.fromkeys(n.rsplit('.', 1)[0] for n in self.layout))}. Use step() with "
+                "positions in that frame; or, if the demonstrations were made through a "
+                "BodyFrame, pass that one: from_run(run, body_frame=BodyFrame(...)).")
         self._catch_up(stamp)
         self._frame += 1
         try:
