@@ -215,3 +215,16 @@ def test_a_time_column_that_disagrees_with_the_rate_is_warned_about(tmp_path):
         f.write_text("\n".join([lines[0]] + [f"{float(ln.split(',')[0]) * 1000:.1f},"
                                              + ln.split(",", 1)[1] for ln in lines[1:]]) + "\n")
     csv_to_demos(tmp_path / "d", tmp_path / "c.npz", sample_rate=30, **kw)
+
+
+def test_millisecond_stamps_at_another_rate_name_the_rate_the_files_have(tmp_path):
+    """Stamps in ms at 100 Hz, --rate 30: the warning says 100 Hz (not 0.1 Hz) and --rate 100."""
+    from moveint.datasets.csv_demos import _check_rates, stamp_rate
+
+    rate = stamp_rate(np.arange(50) * 10.0)  # ms stamps, 10 ms apart
+    with pytest.warns(MoveintWarning, match=r"a.csv \(100 Hz\).*--rate 100 "):
+        _check_rates({"a.csv": rate}, 30)
+    with pytest.warns(MoveintWarning, match=r"b.csv \(100 Hz\)"):  # ROS nanoseconds
+        _check_rates({"b.csv": stamp_rate(np.arange(50) * 1e7)}, 30)
+    _check_rates({"a.csv": rate}, 100)  # the right rate, in ms: silent
+    _check_rates({"a.csv": rate}, "thirty")  # save_demos names a bad rate, not this check

@@ -427,6 +427,17 @@ def test_other_datasets_file_is_refused_but_subsets_load(data_dir, tmp_path):
     with pytest.raises(DataError, match=r"32 train / 9 test trajectories, the published counts of "
                                         r"buetepage_hr/traj_data.npz \(buetepage-yumi; byte for byte"):
         mds.load("nuisi-hhi", "train", tmp_path)
+    # the same refusal without the real file: 16 columns and per-frame one-hot labels, 32 / 9
+    yumi = {"train_data": np.array([np.zeros((12, 16)) for _ in range(32)] + [None], object)[:-1],
+            "train_labels": np.array([np.eye(5)[np.zeros(12, int)] for _ in range(32)] + [None],
+                                     object)[:-1],
+            "test_data": np.array([np.zeros((12, 16)) for _ in range(9)] + [None], object)[:-1],
+            "test_labels": np.array([np.eye(5)[np.zeros(12, int)] for _ in range(9)] + [None],
+                                    object)[:-1]}
+    np.savez_compressed(tmp_path / "nuisi" / "traj_data.npz", **yumi)
+    with pytest.raises(DataError, match=r"32 train / 9 test trajectories, the published counts of "
+                                        r"buetepage_hr/traj_data.npz \(buetepage-yumi\)"):
+        mds.load("nuisi-hhi", "train", tmp_path)
     for n_train in (32, 31):
         labels = {"train_labels": np.arange(n_train) % 4, "test_labels": np.arange(9) % 4}
         _nuisi_like_file(tmp_path / "nuisi", [_walk(12, seed=i) for i in range(n_train)],

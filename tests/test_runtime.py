@@ -608,8 +608,9 @@ def test_millimetre_hint_names_what_works(tmp_path):
     assert not pol.body_frame.fixed  # a rejected frame does not fix the body frame
 
 
-def test_readme_robot_example_runs(tmp_path):
+def test_readme_robot_example_runs(tmp_path, caplog):
     """The README's "On a robot" loop, verbatim, with a robot that refuses a None command."""
+    import logging
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
@@ -625,22 +626,16 @@ def test_readme_robot_example_runs(tmp_path):
             assert cmd is not None and np.isfinite(cmd).all()
             sent.append(cmd)
 
-    class Log:
-        def __init__(self) -> None:
-            self.said: list[str] = []
-
-        def warning(self, err: Exception) -> None:
-            self.said.append(str(err))
-
     run = random_run(tmp_path)
     frames = [None if t == 12 else [0.0] * 8 if t == 15 else f  # a NaN-free gap, a bad frame
               for t, f in enumerate(arm_motion(24))]
     tracker = [(f, 10.0 + t / 30) for t, f in enumerate(frames) if t != 18]  # 18: dropped
-    log = Log()
-    exec(code.replace('"runs/pepper-s0"', repr(str(run))),  # noqa: S102
-         {"tracker": tracker, "robot": Robot(), "log": log})
+    with caplog.at_level(logging.WARNING):
+        exec(code.replace('"runs/pepper-s0"', repr(str(run))),  # noqa: S102
+             {"tracker": tracker, "robot": Robot()})
     assert len(sent) >= 16
-    assert len(log.said) == 1 and "expects 9 values" in log.said[0]
+    said = [r.getMessage() for r in caplog.records]
+    assert len(said) == 1 and "expects 9 values" in said[0]
 
 
 def test_stamps_find_frames_the_tracker_dropped_silently(tmp_path):

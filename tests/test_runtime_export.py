@@ -184,7 +184,8 @@ def test_export_clamps_to_custom_limits(tmp_path):
     assert (lo[3], hi[3]) == (0.1, 0.2) and np.isneginf(lo[2]) and np.isposinf(hi[2])
     out = policy.run(arm_motion(40))
     assert all(0.1 <= r.command[3] <= 0.2 for r in out if r.command is not None)
-    with pytest.warns(MoveintWarning, match="exported with limits .* clamps to the given ones"):
+    with pytest.warns(MoveintWarning,
+                      match="exported with limits .* limits=None was given: the policy clamps to those"):
         ReactivePolicy.from_run(run, "onnx", onnx_path=path, limits=None)
 
 
@@ -266,6 +267,15 @@ def test_limits_given_at_export_hold_for_every_backend(tmp_path):
         assert all(0.1 <= r.command[3] <= 0.2 for r in policy.run(arm_motion(40))
                    if r.command is not None)
     assert ReactivePolicy.from_run(run, "numpy", limits=None).limits is None
+    # limits="default" spelled out is the same as not giving them: the run's stored ones
+    assert ReactivePolicy.from_run(run, "numpy", limits="default").limits[0][3] == 0.1
+    # stored later than the export: the run's limits win over the file's, and the mismatch is said
+    save_limits(run, {"RElbowRoll": (0.3, 0.4)})
+    with pytest.warns(MoveintWarning, match=r"exported with limits .* but the run stores .* "
+                                            r"export again"):
+        lo, hi = ReactivePolicy.from_run(run, "onnx", onnx_path=tmp_path / "c.onnx").limits
+    assert (lo[3], hi[3]) == (0.3, 0.4)
+    save_limits(run, {"RElbowRoll": (0.1, 0.2)})
     # a later default export takes the run's limits, not the dataset's table
     meta = onnx_metadata(export_onnx(run, tmp_path / "d.onnx"))
     assert json.loads(meta["moveint.limits"])["RElbowRoll"] == [0.1, 0.2]

@@ -413,10 +413,24 @@ def test_force_replaces_a_trained_run_entirely(tmp_path):
     write_original(tmp_path / "o.pth", I=90, O=90, dataset="synthetic")
     with pytest.raises(CheckpointError, match="--force"):
         import_checkpoint(tmp_path / "o.pth", "synthetic", run)
-    with pytest.warns(MoveintWarning, match=r"files it did not write are left in place: notes.txt"):
+    with pytest.warns(MoveintWarning, match=r"removed with it: its joint limits \(limits.json.*"
+                                            r"files it did not write are left in place: notes.txt"):
         import_checkpoint(tmp_path / "o.pth", "synthetic", run, force=True)
     assert sorted(p.name for p in run.iterdir()) == [ck.CONFIG, ck.BEST, "notes.txt"]
     assert "imported" in ck.load_json(run / ck.CONFIG)
+    # a directory that is no run loses nothing to --force, though its names look like a run's
+    other = tmp_path / "project"
+    (other / "tb").mkdir(parents=True)
+    (other / "history.jsonl").write_text("mine\n")
+    import_checkpoint(tmp_path / "o.pth", "synthetic", other, force=True)
+    assert (other / "tb").is_dir() and (other / "history.jsonl").read_text() == "mine\n"
+    # every file name a run may hold is in the list --force clears (names defined elsewhere)
+    from moveint.runtime.conventions import LIMITS_FILE
+    from moveint.runtime.export import ONNX_FILE
+    from moveint.training import hmm_gmr_method, mild_method
+
+    assert {LIMITS_FILE, ONNX_FILE, mild_method.HMM_FILE, hmm_gmr_method.HMM_FILE,
+            hmm_gmr_method.SELECTION} <= set(ck.RUN_ARTEFACTS)
 
 
 def test_wrapped_or_renamed_state_dicts_import_and_a_directory_is_named(tmp_path):

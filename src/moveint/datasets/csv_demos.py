@@ -14,7 +14,7 @@ Each CSV has a header row and one row per frame, both agents sampled together. C
 picked by name: a human joint ``J`` is the three columns ``J_x, J_y, J_z`` (also ``J.x``,
 ``J x``, ``J/x``; any case); a robot joint is one column ``J`` (angles) or three like a human
 joint (``robot_kind="cartesian"``). A time column (``time``, ``t``, ``timestamp``, ``stamp``;
-seconds or milliseconds) is only checked against ``sample_rate``: a mismatch is warned about,
+s, ms, µs or ns) is only checked against ``sample_rate``: a mismatch is warned about,
 as the velocities and windows assume ``sample_rate``. Other columns (flags) are ignored. Blank
 lines are skipped; with ``;`` or tab as the delimiter a decimal comma (``0,25``) is read as a
 decimal point.
@@ -38,6 +38,7 @@ from moveint.errors import DataError, MoveintWarning, warn
 _SEPARATORS = ("_", ".", " ", "/", "")
 TIME_COLUMNS = ("time", "t", "timestamp", "stamp", "time_s", "time [s]", "time (s)", "time_ms")
 RATE_TOLERANCE = 0.1  # a time column more than 10 % off sample_rate is warned about
+STAMP_UNITS = (1.0, 1e3, 1e6, 1e9)  # stamps per second: s, ms, µs, ns (ROS)
 
 
 def _norm(name: str) -> str:
@@ -182,19 +183,23 @@ def stamp_rate(stamps: np.ndarray) -> float | None:
 
 def _check_rates(stamped: dict[str, float], sample_rate: float) -> None:
     """Warn when the files' time columns say another rate than ``sample_rate``."""
-    if not (np.isfinite(sample_rate) and sample_rate > 0):
+    try:
+        want = float(sample_rate)
+    except (TypeError, ValueError):
         return  # save_demos names a bad sample_rate
+    if not (np.isfinite(want) and want > 0):
+        return
     off = {}
     for p, rate in stamped.items():
-        # seconds or milliseconds: whichever is near sample_rate is the file's unit
-        best = min((rate, rate * 1000.0), key=lambda r: abs(np.log(r / sample_rate)))
-        if abs(best / sample_rate - 1) > RATE_TOLERANCE:
-            off[p] = rate
+        # the stamps' unit (s, ms, µs, ns) is the one whose rate lies nearest sample_rate
+        best = min((rate * u for u in STAMP_UNITS), key=lambda r: abs(np.log(r / want)))
+        if abs(best / want - 1) > RATE_TOLERANCE:
+            off[p] = best
     if off:
         shown = ", ".join(f"{p} ({r:.3g} Hz)" for p, r in list(off.items())[:3])
         median = sorted(off.values())[len(off) // 2]
         warn(f"the time columns of {len(off)} of {len(stamped)} file(s) say another frame rate "
-             f"than --rate {sample_rate:g} Hz: {shown}{', ...' if len(off) > 3 else ''}. The "
+             f"than --rate {want:g} Hz: {shown}{', ...' if len(off) > 3 else ''}. The "
              "velocities and windows assume --rate; if the files are right, import again with "
              f"--rate {median:.3g} (sample_rate={median:.3g} in Python)", MoveintWarning)
 

@@ -27,6 +27,11 @@ RANGES = {
     "buetepage_hr": {"train": (8, 16, 24, 32), "test": (2, 4, 6, 9)},
     "alap": {"train": (105, 168), "test": (12, 24)},
 }
+# What each upstream file's arrays look like (PROTOCOL.md §1): columns per frame and the form of
+# its labels, or the handover (4, N) layout. Trajectory counts alone do not tell a subset of one
+# dataset from another dataset's file (registry._check_file).
+LAYOUTS = {"nuisi": (18, "per trajectory"), "buetepage": (18, "per frame"),
+           "buetepage_hr": (16, "per frame"), "alap": "handovers"}
 HANDOVER_JOINTS = ("Hip", "Ab", "Chest", "Neck", "Head", "LShoulder", "LUArm", "LFArm", "LHand",
                    "RShoulder", "RUArm", "RFArm", "RHand")
 HANDOVER_USED = ("LUArm", "LFArm", "LHand", "RUArm", "RFArm", "RHand")

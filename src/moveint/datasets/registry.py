@@ -426,15 +426,9 @@ def _file_sizes(spec: DatasetSpec, arrays: dict[str, np.ndarray]) -> tuple[int, 
     return sizes[0], sizes[1]
 
 
-# What each upstream file's arrays look like (PROTOCOL.md §1): columns per frame and the form of
-# its labels, or the handover (4, N) layout. Trajectory counts alone do not tell a subset of one
-# dataset from another dataset's file.
-LAYOUTS = {"nuisi": (18, "per trajectory"), "buetepage": (18, "per frame"),
-           "buetepage_hr": (16, "per frame"), "alap": "handovers"}
-
-
 def _layout(arrays: dict[str, np.ndarray]) -> tuple[int, str] | str | None:
-    """The ``LAYOUTS`` entry the training arrays match in form; None if that cannot be told."""
+    """The ``formats.LAYOUTS`` entry the training arrays match in form; None if that cannot be
+    told (no labels, an odd shape)."""
     data, labels = arrays.get("train_data"), arrays.get("train_labels")
     try:
         if data.ndim == 2 and data.dtype == object and data.shape[0] == 4:
@@ -455,18 +449,19 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
 
     A file whose sha256 is the published one is right by definition. Otherwise, trajectory
     counts that differ from this dataset's published ones but equal another upstream file's on
-    both splits, in arrays not laid out as this dataset's (``LAYOUTS``), are that file's
-    signature (e.g. NuiSI's 33 / 11 at the Bütepage path: 18 columns too, but one label per
-    trajectory). A subset of the right data with those counts, laid out as this dataset's,
-    loads: subsets are legitimate.
+    both splits, in arrays laid out as that file's (``formats.LAYOUTS``; or whose layout cannot
+    be told), are that file's signature (e.g. NuiSI's 33 / 11 at the Bütepage path: 18 columns
+    too, but one label per trajectory). A subset of the right data with those counts, laid out
+    as this dataset's, loads: subsets are legitimate.
     """
     info_ = spec.info
     if info_.sha256 is not None and read.sha256 == info_.sha256:
         return
     published, folder = _published_sizes(), _folder(info_)
     sizes = _file_sizes(spec, read.arrays)
-    ours = _layout(read.arrays) == LAYOUTS.get(folder)
-    others = [f for f, n in published.items() if f != folder and n == sizes and not ours]
+    layout = _layout(read.arrays)
+    others = [f for f, n in published.items() if f != folder and n == sizes
+              and layout in (None, formats.LAYOUTS.get(f))]
     if sizes is not None and published.get(folder) not in (None, sizes) and others:
         other = others[0]
         users = [n for n, s in REGISTRY.items() if _folder(s.info) == other]

@@ -37,6 +37,11 @@ def num(v: float, like: float | None = None) -> str:
     return f"{v:.2e}"
 
 
-def pm(mean: float, std: float) -> str:
-    """``mean ± std`` with ``num``: the std takes the mean's form."""
-    return f"{num(mean)} ± {num(std, mean)}"
+def spread(std: float | None, mean: float) -> str:
+    """A std as tables print it, in its mean's form; None (one seed: no spread) is "n/a"."""
+    return "n/a" if std is None else num(std, mean)
+
+
+def pm(mean: float, std: float | None) -> str:
+    """``mean ± std`` with ``num``: the std takes the mean's form (``spread``)."""
+    return f"{num(mean)} ± {spread(std, mean)}"

@@ -55,7 +55,9 @@ class Comparison:
         return {"dataset": self.dataset, "unit": self.unit, "seeds": self.seeds,
                 "epochs": self.epochs, "protocol": self.protocol(),
                 "notes": self.notes, "paper_note": self.paper_note,
-                "methods": {m: [asdict(r) for r in rows] for m, rows in self.rows.items()}}
+                # one seed has no std across seeds: null, as the tables' "n/a"
+                "methods": {m: [asdict(r) | {"std": r.seed_std} for r in rows]
+                            for m, rows in self.rows.items()}}
 
 
 def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | None = None,
@@ -66,9 +68,10 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
 
     A method that cannot run on this dataset (its wiring or the data's demands, a
     ``ConfigError`` / ``DataError``) is left out of the table with its reason as a note; the
-    other methods are still compared. Existing runs made with other settings (or damaged) are a
-    ``CheckpointError`` for the whole comparison, raised before anything trains: a table of the
-    remaining methods would replace the saved one.
+    other methods are still compared. Any ``CheckpointError`` (an existing run made with other
+    settings, a damaged or changed run it depends on) stops the whole comparison instead: a table
+    of the remaining methods would replace the saved one. Runs with another seed or epoch count
+    are found before anything trains; other settings when their method's turn comes.
     """
     methods = list(methods or DEFAULT_METHODS)
     unknown = [m for m in methods if m not in method_names()]
@@ -118,8 +121,8 @@ def _other_data_notes(runs: list[str], dataset: str) -> set[str]:
                   or (cfg.get("human_side") or {}).get("dataset"))
         if source and name_of(source) != dataset:
             out.add(f"its human side (HHI stage) was trained on '{source}' training "
-                    "trajectories, the same recordings with the partner's arm as Cartesian "
-                    "positions, as published; the other methods are given this dataset's alone")
+                    "trajectories, as published; the other methods are given this dataset's "
+                    "alone")
     return out
 
 
@@ -250,7 +253,7 @@ def save(c: Comparison, stem: str | os.PathLike) -> list[Path]:
         for m, rows in c.rows.items():
             for r in rows:
                 p = _paper_value(c, r.action, m) or (None, None)
-                std = f"{r.std:.6g}" if len(r.per_seed) > 1 else ""  # one seed: no spread
+                std = "" if r.seed_std is None else f"{r.seed_std:.6g}"  # one seed: none
                 w.writerow([c.dataset, m, r.action, f"{r.mean:.6g}", std,
                             " ".join(f"{v:.6g}" for v in r.per_seed), p[0], p[1], c.unit])
     paths[2].write_text(format_markdown(c))

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from moveint.datasets import name_of
-from moveint.evaluation.columns import label_width, left, num
+from moveint.evaluation.columns import label_width, left, num, pm, spread
 from moveint.evaluation.evaluate import EvalResult, evaluate
 from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
@@ -28,12 +28,13 @@ class SeedSummary:
     paper: float | None
     original: float | None
 
-    def spread(self) -> str:
-        """The std as tables print it; "n/a" for one seed, which has no spread across seeds."""
-        return num(self.std, self.mean) if len(self.per_seed) > 1 else "n/a"
+    @property
+    def seed_std(self) -> float | None:
+        """The std across seeds; None for one seed, which has no spread across seeds."""
+        return self.std if len(self.per_seed) > 1 else None
 
     def cell(self) -> str:
-        return f"{num(self.mean)} ± {self.spread()}"
+        return pm(self.mean, self.seed_std)
 
 
 def run_dir_for(root: Path, dataset: str, seed: int, method: str = "moveint") -> Path:
@@ -121,7 +122,7 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
     n = label_width(r.action for r in rows)
     if all(r.paper is None and r.original is None for r in rows):  # own data, synthetic
         lines = [head, f"{left('action', n)}{'ours':>18}   per seed"]
-        lines += [f"{left(r.action, n)}{num(r.mean):>9} ± {r.spread():<6}   "
+        lines += [f"{left(r.action, n)}{num(r.mean):>9} ± {spread(r.seed_std, r.mean):<6}   "
                   + " ".join(num(v, r.mean) for v in r.per_seed) for r in rows]
         return "\n".join([*lines, note] if note else lines)
     lines = [head, f"{left('action', n)}{'ours':>18}{'paper':>9}{'ours/paper':>12}"
@@ -132,7 +133,8 @@ def format_summary(dataset: str, unit: str, seeds: list[int], rows: list[SeedSum
         orig = f"{r.original:.3f}" if r.original is not None else "-"
         oratio = f"{r.mean / r.original:.2f}" if r.original else "-"
         seeds_s = " ".join(num(v, r.mean) for v in r.per_seed)
-        lines.append(f"{left(r.action, n)}{num(r.mean):>9} ± {r.spread():<6}{paper:>9}{ratio:>12}"
+        sd = spread(r.seed_std, r.mean)
+        lines.append(f"{left(r.action, n)}{num(r.mean):>9} ± {sd:<6}{paper:>9}{ratio:>12}"
                      f"{orig:>12}{oratio:>11}   {seeds_s}")
     if note:
         lines.append(note)

@@ -16,6 +16,7 @@ from, so a stale export is detected.
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import io
 import json
 import logging
@@ -108,13 +109,7 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     onnx.checker.check_model(proto)
     onnx.save(proto, str(tmp))
     os.replace(tmp, dest)
-    if given:  # the run's limits from now on, for every backend (not only this graph)
-        save_limits(run, limits, info)
-    if check:
-        try:
-            import onnxruntime  # noqa: F401
-        except ImportError:
-            return dest
+    if check and importlib.util.find_spec("onnxruntime") is not None:
         sess = OnnxStep(dest)
         with torch.no_grad():
             ref = [t.numpy() for t in step(x, h)]
@@ -122,6 +117,8 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         err = max(float(np.abs(a - b).max()) for a, b in zip(got, ref, strict=True))
         if err > 1e-4:
             raise CheckpointError(f"{dest}: onnxruntime disagrees with PyTorch by {err:.2e}")
+    if given:  # checked: the run's limits from now on, for every backend (not only this graph)
+        save_limits(run, limits, info)
     return dest
 
 

@@ -32,6 +32,7 @@ from moveint.datasets.base import DatasetInfo
 from moveint.datasets.download import sha256_of
 from moveint.errors import CheckpointError, DataNotFoundError, MoveintError, MoveintWarning, warn
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
+from moveint.runtime.conventions import LIMITS_FILE
 from moveint.training import checkpoint as ck
 
 # args.dataset of the original code (its dataset class names) -> our registry names
@@ -377,15 +378,19 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
     if (run / ck.CONFIG).exists() and not force:
         raise CheckpointError(f"{run}: already a run directory; choose a new --out or pass "
                               "--force to overwrite it")
-    if force:  # the old run's weights, state, history and evaluations must not outlive it
-        kept = ck.clear_run(run)
-        if kept:
-            warn(f"{run}: --force replaced the run; files it did not write are left in place: "
-                 f"{', '.join(kept[:8])}", MoveintWarning)
     config = ck.run_config("moveint", info, cfg.to_dict(), **_stats(dataset, data_dir),
                            imported={"file": str(path.resolve()), "sha256": sha256_of(path),
                                      "epoch": _jsonable(obj.get("epoch")),
                                      "args": {k: _jsonable(v) for k, v in args.items()}})
+    if (run / ck.CONFIG).exists():  # --force over a run: nothing of the old one may outlive it
+        removed, kept = ck.clear_run(run)
+        said = [f"removed with it: its joint limits ({LIMITS_FILE}; store them again with "
+                "moveint.runtime.save_limits if they hold for this model)"
+                ] if LIMITS_FILE in removed else []
+        if kept:
+            said.append(f"files it did not write are left in place: {', '.join(kept[:8])}")
+        if said:
+            warn(f"{run}: --force replaced the run; " + "; ".join(said), MoveintWarning)
     ck.save_weights(run / ck.BEST, model.state_dict(), {"source": "moveint import-checkpoint"})
     ck.save_json(run / ck.CONFIG, config)
     return run

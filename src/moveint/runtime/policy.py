@@ -32,6 +32,7 @@ from moveint.datasets.base import DatasetInfo
 from moveint.datasets.formats import MAX_POSITION
 from moveint.errors import CheckpointError, ConfigError, MoveintWarning, warn
 from moveint.runtime.conventions import (
+    LIMITS_FILE,
     SAME_RATE,
     ObservationError,
     RateConvention,
@@ -283,6 +284,9 @@ class ReactivePolicy:
         self._clamped_given = self.initial_command if initial_clamped else None
         self.body_frame = (dataclasses.replace(opts.body_frame) if opts.body_frame is not None
                            else BodyFrame(origin=default_origin(info.name)))  # own copy: state
+        # own demonstrations: no default BodyFrame is theirs (step_skeleton refuses without one)
+        self._skeleton_frame_unknown = (opts.body_frame is None
+                                        and info.name not in registry.names())
         self._stream = FeatureStream(self.convention, self.n_pos, self.window, opts.max_gap)
         # the largest joint displacement of one input frame that is not a glitch
         self._guard = opts.max_speed is not None
@@ -335,20 +339,23 @@ class ReactivePolicy:
         step, cfg = _make_backend(backend, run, weights, onnx_path)
         info = registry.info_for_run(cfg)
         exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
-        if "limits" not in options:  # the limits chosen at export, else those stored with the
-            # run (save_limits; export stores its own there too), else the dataset's table
-            opts = dataclasses.replace(opts, limits=json.loads(exported) if exported is not None
-                                       else run_limits(run))
+        given = not (isinstance(opts.limits, str) and opts.limits == "default")
+        stored = run_limits(run)  # save_limits / export --limits; "default" when none stored
+        if not given:  # the run's stored limits, else those the ONNX file was exported with,
+            # else the dataset's table
+            use = stored if stored != "default" or exported is None else json.loads(exported)
+            opts = dataclasses.replace(opts, limits=use)
         policy = cls(step, info, cfg["model"], opts, cfg.get("observation_stats"))
-        if exported is not None and "limits" in options:
+        if exported is not None and (given or stored != "default"):
             with warnings.catch_warnings():  # the file's limits were checked when exported
                 warnings.simplefilter("ignore", MoveintWarning)
                 file_limits = parse_limits(json.loads(exported), info)
             if not _same_limits(policy.limits, file_limits):
-                warn(f"{onnx_path or run}: exported with limits {exported}, but "
-                     f"limits={opts.limits!r} was given: the policy clamps to the "
-                     "given ones (it post-processes robot[0], not the file's "
-                     "command)", MoveintWarning)
+                source = (f"limits={opts.limits!r} was given" if given else
+                          f"the run stores {opts.limits!r} ({run / LIMITS_FILE})")
+                warn(f"{onnx_path or run}: exported with limits {exported}, but {source}: the "
+                     "policy clamps to those (it post-processes robot[0], not the file's "
+                     "command); export again for a file whose command agrees", MoveintWarning)
         return policy
 
     # -- state ---------------------------------------------------------------------------------
@@ -440,7 +447,7 @@ class ReactivePolicy:
         if self.n_pos != 9:
             raise ObservationError(f"{self.info.name}: step_skeleton supports the right-arm "
                                    f"layout (9 positions); this dataset takes {self.n_pos}")
-        if self.options.body_frame is None and self.info.name not in registry.names():
+        if self._skeleton_frame_unknown:
             # own demonstrations are in the frame they were recorded in, with their own joints:
             # a NuiSI-like body frame by default would feed the model another convention
             raise ConfigError(

@@ -38,16 +38,18 @@ RUN_ARTEFACTS = (CONFIG, BEST, LAST, STATE, HISTORY, "hmm.npz", "selection.jsonl
                  "limits.json", ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
 
 
-def clear_run(run: Path) -> list[str]:
+def clear_run(run: Path) -> tuple[list[str], list[str]]:
     """Remove what an earlier run wrote into ``run`` (an explicit overwrite, e.g. ``--force``),
-    so that nothing of it is later read as the new run's; returns the names of the other files,
-    which are left in place."""
+    so that nothing of it is later read as the new run's; returns the names removed and the
+    names of the other files, which are left in place."""
     import shutil
 
+    removed = []
     for pattern in RUN_ARTEFACTS:
         for p in run.glob(pattern):
             shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
-    return sorted(p.name for p in run.iterdir()) if run.is_dir() else []
+            removed.append(p.name)
+    return sorted(removed), sorted(p.name for p in run.iterdir()) if run.is_dir() else []
 
 
 def _atomic(path: Path, write) -> None:  # noqa: ANN001 - write(tmp_path)
