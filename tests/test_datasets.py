@@ -317,7 +317,8 @@ def test_buetepage_actions_from_labels_or_ranges(tmp_path):
                                       [3, 0, 0, 2, 1, 3])
     _nuisi_like_file(tmp_path / "buetepage", train, test[:6],
                      labels={"train_labels": tr_lab, "test_labels": np.array([0.5] * 6)})
-    with pytest.raises(DataError, match="found 6, and no usable labels"):
+    with pytest.raises(DataError, match=r"found 6, and no usable labels .* add its labels to the "
+                                        r"file \(train_labels / test_labels: one id 0\.\.3 per"):
         mds.load("buetepage-hhi", "test", tmp_path)
 
 

@@ -98,7 +98,9 @@ def _actions(ends: tuple[int, ...], n: int, where: str,
         return ranged
     raise DataError(f"{where}: expected {ends[-1]} trajectories (PROTOCOL.md §1), found {n}, "
                     "and no usable labels (one action id per trajectory, or per-frame one-hot "
-                    "arrays) to tell their actions; is this the right file for this dataset?")
+                    "arrays) to tell their actions. For a subset, add its labels to the file "
+                    f"(train_labels / test_labels: one id 0..{len(ends) - 1} per trajectory); "
+                    "otherwise, is this the right file for this dataset?")
 
 
 def _key(arrays: dict[str, np.ndarray], key: str, path: Path) -> np.ndarray:
