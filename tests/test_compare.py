@@ -211,6 +211,8 @@ def test_one_seed_has_no_spread_across_seeds():
     for text in (format_text(c), format_markdown(c), format_latex(c)):
         assert "n/a" in text and "0.000" not in text
     assert c.to_dict()["methods"]["moveint"][0]["std"] is None  # the JSON too: no std
+    own = Comparison("my-demos", "(rad)^2", [0], {"moveint": [one]}, {}, "own data")
+    assert r"my-demos ((rad)\textasciicircum{}2)" in format_latex(own)  # an own unit's ^ compiles
 
 
 def test_a_human_side_trained_on_other_data_is_named_beside_the_table(tmp_path):

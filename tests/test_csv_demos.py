@@ -227,4 +227,10 @@ def test_millisecond_stamps_at_another_rate_name_the_rate_the_files_have(tmp_pat
     with pytest.warns(MoveintWarning, match=r"b.csv \(100 Hz\)"):  # ROS nanoseconds
         _check_rates({"b.csv": stamp_rate(np.arange(50) * 1e7)}, 30)
     _check_rates({"a.csv": rate}, 100)  # the right rate, in ms: silent
+    with pytest.warns(MoveintWarning, match=r"c.csv \(30 Hz\).*--rate 30 "):  # s, far off
+        _check_rates({"c.csv": stamp_rate(np.arange(50) / 30)}, 1000)
+    with pytest.warns(MoveintWarning, match=r"time column of d.csv repeats or goes back"):
+        _check_rates({"d.csv": stamp_rate(np.repeat(np.arange(20) / 100, 3))}, 30)
+    with pytest.warns(MoveintWarning, match=r"time column of e.csv repeats or goes back"):
+        _check_rates({"e.csv": stamp_rate(np.arange(50)[::-1] / 100)}, 30)
     _check_rates({"a.csv": rate}, "thirty")  # save_demos names a bad rate, not this check

@@ -508,3 +508,15 @@ def test_a_reordered_yumi_file_is_grouped_by_its_own_labels(data_dir, tmp_path):
     for a in range(4):
         assert (sum(len(t.human) for t in ds if t.action == a)
                 == sum(len(t.human) for t in ref if t.action == a))
+
+
+def test_a_file_without_labels_is_told_apart_by_its_columns(tmp_path):
+    """18 columns, no labels, 32 / 9 trajectories at the NuiSI path: not YuMi's file (16 columns),
+    so the counts do not refuse it; what it lacks is named instead."""
+    (tmp_path / "nuisi").mkdir()
+    trajs = lambda n: np.array([np.zeros((12, 18)) for _ in range(n)] + [None], object)[:-1]  # noqa: E731
+    np.savez_compressed(tmp_path / "nuisi" / "traj_data.npz", train_data=trajs(32),
+                        test_data=trajs(9))
+    with _unpublished(), pytest.raises(DataError) as exc:
+        mds.load("nuisi-hhi", "train", tmp_path)
+    assert "buetepage" not in str(exc.value) and "train_labels" in str(exc.value)

@@ -167,7 +167,9 @@ def test_export_clamps_to_custom_limits(tmp_path):
     from moveint.runtime.export import export_onnx
 
     run = random_run(tmp_path, seed=2)
-    path = export_onnx(run, tmp_path / "custom.onnx", limits={"RElbowRoll": (0.1, 0.2)})
+    # one joint given: the others leave Pepper's table, and the user is told
+    with pytest.warns(MoveintWarning, match="leave RShoulderPitch, RShoulderRoll, RElbowYaw unbounded"):
+        path = export_onnx(run, tmp_path / "custom.onnx", limits={"RElbowRoll": (0.1, 0.2)})
     meta = onnx_metadata(path)
     assert json.loads(meta["moveint.limits"])["RElbowRoll"] == [0.1, 0.2]
     assert json.loads(meta["moveint.limits"])["RElbowYaw"] == [None, None]
@@ -194,8 +196,10 @@ def test_cli_export_takes_limits(tmp_path, capsys):
 
     run = random_run(tmp_path, seed=2)
     out = tmp_path / "lim.onnx"
-    assert run_cli(["export", str(run), "--out", str(out), "--limits",
-                    '{"RElbowRoll": [0.1, 0.2], "RElbowYaw": [null, 0.5]}']) == 0
+    with pytest.warns(MoveintWarning, match="leave RShoulderPitch, RShoulderRoll, RElbowYaw "
+                                            "unbounded on a side"):
+        assert run_cli(["export", str(run), "--out", str(out), "--limits",
+                        '{"RElbowRoll": [0.1, 0.2], "RElbowYaw": [null, 0.5]}']) == 0
     lims = json.loads(onnx_metadata(out)["moveint.limits"])
     assert lims["RElbowRoll"] == [0.1, 0.2] and lims["RElbowYaw"] == [None, 0.5]
     assert run_cli(["export", str(run), "--out", str(tmp_path / "n.onnx"), "--limits", "none"]) == 0
@@ -256,7 +260,8 @@ def test_limits_given_at_export_hold_for_every_backend(tmp_path):
     run = random_run(tmp_path, seed=2)
     assert run_limits(run) == "default"
     pepper = ReactivePolicy.from_run(run, "numpy").limits
-    export_onnx(run, tmp_path / "c.onnx", limits={"RElbowRoll": (0.1, 0.2)})
+    with pytest.warns(MoveintWarning, match="leave RShoulderPitch, RShoulderRoll, RElbowYaw unbounded"):
+        export_onnx(run, tmp_path / "c.onnx", limits={"RElbowRoll": (0.1, 0.2)})
     assert (run / LIMITS_FILE).is_file()
     for backend in ("numpy", "numba", "torch", "onnx"):
         kw = {"onnx_path": tmp_path / "c.onnx"} if backend == "onnx" else {}
@@ -270,12 +275,14 @@ def test_limits_given_at_export_hold_for_every_backend(tmp_path):
     # limits="default" spelled out is the same as not giving them: the run's stored ones
     assert ReactivePolicy.from_run(run, "numpy", limits="default").limits[0][3] == 0.1
     # stored later than the export: the run's limits win over the file's, and the mismatch is said
-    save_limits(run, {"RElbowRoll": (0.3, 0.4)})
+    with pytest.warns(MoveintWarning, match="leave RShoulderPitch, RShoulderRoll, RElbowYaw unbounded"):
+        save_limits(run, {"RElbowRoll": (0.3, 0.4)})
     with pytest.warns(MoveintWarning, match=r"exported with limits .* but the run stores .* "
                                             r"export again"):
         lo, hi = ReactivePolicy.from_run(run, "onnx", onnx_path=tmp_path / "c.onnx").limits
     assert (lo[3], hi[3]) == (0.3, 0.4)
-    save_limits(run, {"RElbowRoll": (0.1, 0.2)})
+    with pytest.warns(MoveintWarning, match="leave RShoulderPitch, RShoulderRoll, RElbowYaw unbounded"):
+        save_limits(run, {"RElbowRoll": (0.1, 0.2)})
     # a later default export takes the run's limits, not the dataset's table
     meta = onnx_metadata(export_onnx(run, tmp_path / "d.onnx"))
     assert json.loads(meta["moveint.limits"])["RElbowRoll"] == [0.1, 0.2]
@@ -289,3 +296,9 @@ def test_limits_given_at_export_hold_for_every_backend(tmp_path):
     (run / LIMITS_FILE).write_text("[1, 2]")
     with pytest.raises(ConfigError, match=r"limits.json: expected \{joint: \[lo, hi\]\} or null"):
         ReactivePolicy.from_run(run, "numpy")
+    assert ReactivePolicy.from_run(run, "numpy", limits=None).limits is None  # not read: given
+    for text, says in (('{"Foo": [0, 1]}', "unknown joint"), ('{"RElbowRoll": [1, 0]}', "lower > upper"),
+                       ('{"RElbowRoll": ["inf", 1]}', "")):  # hand-edited: the file is named
+        (run / LIMITS_FILE).write_text(text)
+        with pytest.raises(ConfigError, match=rf"limits.json: .*{says}.*save_limits.*null leaves"):
+            ReactivePolicy.from_run(run, "numpy")

@@ -418,12 +418,32 @@ def test_force_replaces_a_trained_run_entirely(tmp_path):
         import_checkpoint(tmp_path / "o.pth", "synthetic", run, force=True)
     assert sorted(p.name for p in run.iterdir()) == [ck.CONFIG, ck.BEST, "notes.txt"]
     assert "imported" in ck.load_json(run / ck.CONFIG)
-    # a directory that is no run loses nothing to --force, though its names look like a run's
+    # a directory that is no run keeps its folders under --force; files a new run would take for
+    # its own (a history, limits set for another model) are removed, and named
     other = tmp_path / "project"
     (other / "tb").mkdir(parents=True)
     (other / "history.jsonl").write_text("mine\n")
-    import_checkpoint(tmp_path / "o.pth", "synthetic", other, force=True)
-    assert (other / "tb").is_dir() and (other / "history.jsonl").read_text() == "mine\n"
+    (other / "limits.json").write_text('{"RShoulderPitch": [-0.1, 0.1]}')
+    with pytest.warns(MoveintWarning, match=r"history.jsonl, limits.json without a run's "
+                                            r"config.json .* removed"):
+        import_checkpoint(tmp_path / "o.pth", "synthetic", other, force=True)
+    assert (other / "tb").is_dir() and not (other / "history.jsonl").exists()
+    assert not (other / "limits.json").exists()
+    # a failure while the new run is written keeps the old one whole
+    before = sorted(p.name for p in run.iterdir())
+    import moveint.runtime.original as orig
+
+    def full_disk(*_a, **_k):  # noqa: ANN002, ANN003, ANN202
+        raise OSError(28, "No space left on device")
+
+    real = orig.ck.save_weights
+    orig.ck.save_weights = full_disk
+    try:
+        with pytest.raises(OSError, match="No space"):
+            import_checkpoint(tmp_path / "o.pth", "synthetic", run, force=True)
+    finally:
+        orig.ck.save_weights = real
+    assert sorted(p.name for p in run.iterdir()) == before
     # every file name a run may hold is in the list --force clears (names defined elsewhere)
     from moveint.runtime.conventions import LIMITS_FILE
     from moveint.runtime.export import ONNX_FILE

@@ -36,7 +36,8 @@ from moveint.datasets.demos import ROBOT_KINDS, Demo, save_demos
 from moveint.errors import DataError, MoveintWarning, warn
 
 _SEPARATORS = ("_", ".", " ", "/", "")
-TIME_COLUMNS = ("time", "t", "timestamp", "stamp", "time_s", "time [s]", "time (s)", "time_ms")
+TIME_COLUMNS = ("time", "t", "timestamp", "stamp", "time_s", "time [s]", "time (s)", "time_sec",
+                "time_ms", "time_us", "time_ns", "timestamp_ns", "%time")  # %time: rostopic echo -p
 RATE_TOLERANCE = 0.1  # a time column more than 10 % off sample_rate is warned about
 STAMP_UNITS = (1.0, 1e3, 1e6, 1e9)  # stamps per second: s, ms, µs, ns (ROS)
 
@@ -174,10 +175,12 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
 
 def stamp_rate(stamps: np.ndarray) -> float | None:
     """1 / the median interval of a time column (Hz if it is in seconds); None if it cannot
-    tell (fewer than 3 frames, non-finite or non-increasing stamps)."""
+    tell (fewer than 3 frames, non-finite stamps); NaN for stamps that repeat or go back."""
     dt = np.diff(stamps)
-    if len(dt) < 2 or not np.isfinite(dt).all() or np.median(dt) <= 0:
+    if len(dt) < 2 or not np.isfinite(dt).all():
         return None
+    if (dt <= 0).any():
+        return float("nan")
     return 1.0 / float(np.median(dt))
 
 
@@ -189,12 +192,20 @@ def _check_rates(stamped: dict[str, float], sample_rate: float) -> None:
         return  # save_demos names a bad sample_rate
     if not (np.isfinite(want) and want > 0):
         return
+    unordered = [p for p, rate in stamped.items() if np.isnan(rate)]
+    if unordered:
+        warn(f"the time column of {', '.join(unordered[:3])}{', ...' if len(unordered) > 3 else ''}"
+             " repeats or goes back (rows duplicated, reversed or from two recordings?); their "
+             "rate was not checked against --rate. Look at those files", MoveintWarning)
     off = {}
     for p, rate in stamped.items():
+        if np.isnan(rate):
+            continue
         # the stamps' unit (s, ms, µs, ns) is the one whose rate lies nearest sample_rate
         best = min((rate * u for u in STAMP_UNITS), key=lambda r: abs(np.log(r / want)))
         if abs(best / want - 1) > RATE_TOLERANCE:
-            off[p] = best
+            # what the file says: read in seconds unless that is no camera's rate
+            off[p] = rate if 0.5 <= rate <= 10_000 else best
     if off:
         shown = ", ".join(f"{p} ({r:.3g} Hz)" for p, r in list(off.items())[:3])
         median = sorted(off.values())[len(off) // 2]

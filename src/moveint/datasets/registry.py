@@ -426,22 +426,30 @@ def _file_sizes(spec: DatasetSpec, arrays: dict[str, np.ndarray]) -> tuple[int, 
     return sizes[0], sizes[1]
 
 
-def _layout(arrays: dict[str, np.ndarray]) -> tuple[int, str] | str | None:
-    """The ``formats.LAYOUTS`` entry the training arrays match in form; None if that cannot be
-    told (no labels, an odd shape)."""
+def _layout(arrays: dict[str, np.ndarray]) -> tuple[int | None, str | None] | str:
+    """What the training arrays look like, in ``formats.LAYOUTS`` terms: "handovers", or
+    (columns per frame, "per frame" / "per trajectory" labels), None where it cannot be told."""
     data, labels = arrays.get("train_data"), arrays.get("train_labels")
+    cols: int | None = None
+    form: str | None = None
     try:
         if data.ndim == 2 and data.dtype == object and data.shape[0] == 4:
             return "handovers"
         first = np.asarray(data[0])
-        if first.ndim != 2:
-            return None
-        if labels is None or len(labels) == 0:
-            return None
-        per_frame = np.asarray(labels[0]).ndim == 2
+        cols = int(first.shape[1]) if first.ndim == 2 else None
+        if labels is not None and len(labels) > 0:
+            form = "per frame" if np.asarray(labels[0]).ndim == 2 else "per trajectory"
     except (AttributeError, IndexError, TypeError, ValueError):
-        return None
-    return int(first.shape[1]), "per frame" if per_frame else "per trajectory"
+        pass
+    return cols, form
+
+
+def _laid_out_as(layout: tuple[int | None, str | None] | str, want: object) -> bool:
+    """Whether ``layout`` may be ``want`` (a ``formats.LAYOUTS`` entry): every part it tells
+    agrees (a part it cannot tell does not count against it)."""
+    if isinstance(layout, str) or isinstance(want, str):
+        return layout == want
+    return all(got is None or got == w for got, w in zip(layout, want, strict=True))
 
 
 def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
@@ -461,7 +469,7 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
     sizes = _file_sizes(spec, read.arrays)
     layout = _layout(read.arrays)
     others = [f for f, n in published.items() if f != folder and n == sizes
-              and layout in (None, formats.LAYOUTS.get(f))]
+              and _laid_out_as(layout, formats.LAYOUTS[f])]
     if sizes is not None and published.get(folder) not in (None, sizes) and others:
         other = others[0]
         users = [n for n, s in REGISTRY.items() if _folder(s.info) == other]

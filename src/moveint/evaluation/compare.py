@@ -218,7 +218,7 @@ def format_latex(c: Comparison) -> str:
         for m in ms:
             txt = c.rows[m][i].cell().replace("±", "$\\pm$")
             cells.append(rf"\textbf{{{txt}}}" if m == best else txt)
-        unit = _row_unit(c.unit)
+        unit = _tex(_row_unit(c.unit))  # own units hold ^ ( ) ...: escaped, so the table compiles
         first = rf"\multirow{{{len(actions)}}}{{*}}{{{_tex(c.dataset)} ({unit})}}" if i == 0 else ""
         end = r" \\ \hline" if i == len(actions) - 1 else rf" \\ \cline{{2-{len(ms) + 2}}}"
         lines.append(f"{first} & {_tex(a)} & " + " & ".join(cells) + end)

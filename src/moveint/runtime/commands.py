@@ -52,10 +52,14 @@ def _export(args: argparse.Namespace) -> None:
 
     if args.format != "onnx":
         raise CheckpointError(f"unknown export format '{args.format}' (supported: onnx)")
+    import importlib.util
+
     path = export_onnx(args.run_dir, args.out, check=not args.no_check,
                        limits=_limits_arg(args.limits))
+    checked = ("; onnxruntime matches PyTorch" if importlib.util.find_spec("onnxruntime")
+               else "; not checked: onnxruntime is not installed")
     print(f"wrote {path}: one reactive step (inputs window, h; outputs command, robot, alpha, "
-          f"components, h_new){'' if args.no_check else '; onnxruntime matches PyTorch'}")
+          f"components, h_new){'' if args.no_check else checked}")
     print("  command = the first predicted frame clamped to the joint limits (if the dataset has "
           "them); smoothing, max_delta and gap filling are the caller's (docs/runtime.md)")
     if args.limits != "default":

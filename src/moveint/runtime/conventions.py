@@ -211,6 +211,14 @@ def save_limits(run_dir: str | os.PathLike, limits: object,
 
         info = registry.info_for_run(read_config(run_dir))
     lims = parse_limits(limits, info)
+    table = default_limits(info)
+    if table is not None and lims is not None:  # e.g. one Pepper joint given: the rest free
+        freed = [n for n, lo, hi, tlo, thi in zip(info.robot_layout, *lims, *table, strict=True)
+                 if (np.isinf(lo) and np.isfinite(tlo)) or (np.isinf(hi) and np.isfinite(thi))]
+        if freed:
+            warn(f"{info.name}: the stored limits leave {', '.join(freed)} unbounded on a side "
+                 "the robot's table bounds (a joint not given is unbounded); give them too, "
+                 "e.g. from PEPPER_RIGHT_ARM_LIMITS", MoveintWarning)
     path = Path(run_dir) / LIMITS_FILE
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(limits_json(tuple(info.robot_layout), lims) + "\n")

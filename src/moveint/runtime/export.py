@@ -52,8 +52,9 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
 
     ``limits`` (as ``PolicyOptions.limits``) are the joint limits the graph clamps its
     ``command`` output to. "default": the run's stored limits (``save_limits``), else the
-    dataset's table (Pepper's for Pepper). Limits given explicitly are also stored with the run,
-    so that every backend of ``ReactivePolicy.from_run`` clamps to the same. With ``check`` (and
+    dataset's table (Pepper's for Pepper). Limits given explicitly are also stored with the run
+    once the file is written and checked (unchecked without onnxruntime), so that every backend
+    of ``ReactivePolicy.from_run`` clamps to the same. With ``check`` (and
     onnxruntime installed) the file is run once against PyTorch on a random window and state; a
     mismatch above 1e-4 raises.
     """

@@ -382,15 +382,22 @@ def import_checkpoint(path: str | os.PathLike, dataset: str | None, out: str | o
                            imported={"file": str(path.resolve()), "sha256": sha256_of(path),
                                      "epoch": _jsonable(obj.get("epoch")),
                                      "args": {k: _jsonable(v) for k, v in args.items()}})
-    if (run / ck.CONFIG).exists():  # --force over a run: nothing of the old one may outlive it
-        removed, kept = ck.clear_run(run)
-        said = [f"removed with it: its joint limits ({LIMITS_FILE}; store them again with "
-                "moveint.runtime.save_limits if they hold for this model)"
-                ] if LIMITS_FILE in removed else []
-        if kept:
-            said.append(f"files it did not write are left in place: {', '.join(kept[:8])}")
-        if said:
-            warn(f"{run}: --force replaced the run; " + "; ".join(said), MoveintWarning)
-    ck.save_weights(run / ck.BEST, model.state_dict(), {"source": "moveint import-checkpoint"})
-    ck.save_json(run / ck.CONFIG, config)
+    # the new weights are written before anything of an old run goes: a failure here keeps it
+    fresh = run / f".{ck.BEST}.import"
+    ck.save_weights(fresh, model.state_dict(), {"source": "moveint import-checkpoint"})
+    try:
+        if (run / ck.CONFIG).exists():  # --force over a run: nothing of the old one may outlive it
+            removed, kept = ck.clear_run(run)
+            kept = [k for k in kept if k != fresh.name]
+            said = [f"removed with it: its joint limits ({LIMITS_FILE}; store them again with "
+                    "moveint.runtime.save_limits if they hold for this model)"
+                    ] if LIMITS_FILE in removed else []
+            if kept:
+                said.append(f"files it did not write are left in place: {', '.join(kept[:8])}")
+            if said:
+                warn(f"{run}: --force replaced the run; " + "; ".join(said), MoveintWarning)
+        os.replace(fresh, run / ck.BEST)
+        ck.start_run(run, config)
+    finally:
+        fresh.unlink(missing_ok=True)
     return run

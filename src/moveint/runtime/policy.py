@@ -340,7 +340,15 @@ class ReactivePolicy:
         info = registry.info_for_run(cfg)
         exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
         given = not (isinstance(opts.limits, str) and opts.limits == "default")
-        stored = run_limits(run)  # save_limits / export --limits; "default" when none stored
+        # save_limits / export --limits; "default" when none stored (not read when given)
+        stored = "default" if given else run_limits(run)
+        if stored != "default":  # a hand-edited file: its errors name it
+            try:
+                parse_limits(stored, info)
+            except ConfigError as exc:
+                raise ConfigError(f"{run / LIMITS_FILE}: {exc}. Write it again with "
+                                  "moveint.runtime.save_limits(run, limits) (JSON has no inf: "
+                                  "null leaves a side unbounded)") from None
         if not given:  # the run's stored limits, else those the ONNX file was exported with,
             # else the dataset's table
             use = stored if stored != "default" or exported is None else json.loads(exported)

@@ -456,9 +456,7 @@ def _fit_locked(ds: InteractionDataset, run: Path, tc: BuetepageTrainConfig, sc:
             METHOD, info, mcfg.to_dict(), train=tc.to_dict(), human_side=human_side,
             deviation=_deviation(info, sc),
             splits={"fit": [t.index for t in fit_ds], "val": [t.index for t in val_ds]})
-        ck.save_json(run / ck.CONFIG, config)
-        (run / ck.HISTORY).unlink(missing_ok=True)
-        (run / ck.STATE).unlink(missing_ok=True)
+        ck.start_run(run, config)
 
     state = ck.load_state(run / ck.STATE) if (run / ck.STATE).exists() else None
     if state is not None and state.get("finished"):

@@ -24,7 +24,14 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 
 from moveint.datasets.registry import DatasetInfo, data_change, data_record
-from moveint.errors import CheckpointError, DataError, UnsafeFileError, damaged_run_file
+from moveint.errors import (
+    CheckpointError,
+    DataError,
+    MoveintWarning,
+    UnsafeFileError,
+    damaged_run_file,
+    warn,
+)
 
 CONFIG = "config.json"
 BEST = "model.safetensors"
@@ -36,6 +43,27 @@ HISTORY = "history.jsonl"
 # and Bütepage-HHI sub-runs)
 RUN_ARTEFACTS = (CONFIG, BEST, LAST, STATE, HISTORY, "hmm.npz", "selection.jsonl", "model.onnx",
                  "limits.json", ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
+
+
+# Left in a directory without a config.json, these would be read as a new run's: its history,
+# resume state and HMM-GMR grid, and joint limits that would clamp its commands
+STALE_WITHOUT_CONFIG = (HISTORY, STATE, "selection.jsonl", "limits.json")
+
+
+def start_run(run: Path, config: dict[str, Any]) -> None:
+    """Write the first ``config.json`` of a new run in ``run``; files that something else left
+    there (``STALE_WITHOUT_CONFIG``) are removed first, with a warning naming them: the new run
+    would read them as its own (history, resume state) or clamp to limits set for another model."""
+    run.mkdir(parents=True, exist_ok=True)
+    stale = [n for n in STALE_WITHOUT_CONFIG if (run / n).exists()]
+    if stale:
+        warn(f"{run}: {', '.join(stale)} without a run's config.json were in the directory; "
+             "removed, as the new run would take them for its own"
+             + (" (store joint limits with moveint.runtime.save_limits for this run)"
+                if "limits.json" in stale else ""), MoveintWarning)
+    for name in stale:
+        (run / name).unlink()
+    save_json(run / CONFIG, config)
 
 
 def clear_run(run: Path) -> tuple[list[str], list[str]]:

@@ -107,10 +107,8 @@ def _fit(dataset: str, run: Path, seed: int, data_dir: str | os.PathLike | None,
     config = ck.run_config("hmm-gmr", ds.info, None, train=train,
                            splits={"fit": [t.index for t in fit], "val": [t.index for t in val]},
                            deviation="")
-    run.mkdir(parents=True, exist_ok=True)
     if not (run / ck.CONFIG).exists():
-        ck.save_json(run / ck.CONFIG, config)
-        (run / SELECTION).unlink(missing_ok=True)
+        ck.start_run(run, config)
     done = {}
     if (run / SELECTION).exists():
         for line in (run / SELECTION).read_text().splitlines():

@@ -123,9 +123,7 @@ class _Run:
 
     def start(self, config: dict[str, Any]) -> None:
         if self.saved is None:
-            self.run.mkdir(parents=True, exist_ok=True)
-            ck.save_json(self.run / ck.CONFIG, config)
-            (self.run / ck.HISTORY).unlink(missing_ok=True)
+            ck.start_run(self.run, config)
         elif self.state is not None:  # drop rows of an epoch that was cut short
             ck.trim_history(self.run, lambda row: row["epoch"] <= self.state["epoch"])
 

@@ -324,12 +324,10 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
                        "not_copied": sorted(set(probe.state_dict()) - set(init_weights)),
                        "architecture_taken": inherited}
     if not (run / ck.CONFIG).exists():
-        run.mkdir(parents=True, exist_ok=True)
-        ck.save_json(run / ck.CONFIG, ck.run_config(
+        ck.start_run(run, ck.run_config(
             "moveint", ds.info, model.to_dict(), train=config.to_dict(),
             observation_stats=ds.position_stats(),  # training split only (runtime checks)
             **({"initialised_from": init_record} if init_record else {})))
-        (run / ck.HISTORY).unlink(missing_ok=True)
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,
                        tensorboard=tensorboard,
