@@ -909,3 +909,28 @@ def test_from_run_compiles_the_numba_helpers_so_step_compiles_nothing(tmp_path):
         pol.reset(command=[1.0, -0.2, 1.0, 0.3])
         pol.run(arm_motion(10))
         assert [len(f.signatures) for f in helpers] == before, opts
+
+
+def test_max_velocity_is_max_delta_per_second_of_model_steps(tmp_path):
+    """max_velocity (units/s) limits each command change to max_velocity / model rate, the
+    same as the max_delta it stands for; both at once are refused."""
+    run = random_run(tmp_path)
+    rate = ReactivePolicy.from_run(run, FAST[0]).convention.model_rate
+    frames = arm_motion(60)
+    pose = [0.5, -0.5, 0.5, 0.5]  # the robot's pose: the first command moves from it
+    by_delta = ReactivePolicy.from_run(run, FAST[0], max_delta=0.3 / rate,
+                                       initial_command=pose).run(frames)
+    by_speed = ReactivePolicy.from_run(run, FAST[0], max_velocity=0.3, initial_command=pose)
+    out = by_speed.run(frames)
+    assert [r.command is None for r in out] == [r.command is None for r in by_delta]
+    for a, b in zip(out, by_delta, strict=True):
+        if a.command is not None:
+            np.testing.assert_allclose(a.command, b.command, rtol=0, atol=1e-12)
+    cmds = np.array([pose] + [r.command for r in out if r.updated])
+    assert np.abs(np.diff(cmds, axis=0)).max() <= 0.3 / rate + 1e-12
+    assert any(r.rate_limited for r in out)
+    assert "per s" in by_speed.describe()
+    with pytest.raises(ConfigError, match="give one"):
+        ReactivePolicy.from_run(run, FAST[0], max_delta=0.01, max_velocity=0.3)
+    with pytest.raises(ConfigError, match=r"max_velocity=-1: must be > 0 .* per second"):
+        ReactivePolicy.from_run(run, FAST[0], max_velocity=-1)

@@ -149,6 +149,10 @@ class PolicyOptions:
     # dataset's table (Pepper's for Pepper); None; {joint: (lo, hi)}; (lo, hi)
     limits: Any = "default"
     max_delta: float | Sequence[float] | None = None  # max command change per model step
+    # the same limit per second (command units / s, e.g. a joint's rad/s): max_delta =
+    # max_velocity / model rate, since the command changes once per model step (for HRI-Yumi's
+    # 20 Hz model fed at 100 Hz, every 5th frame); give one of the two
+    max_velocity: float | Sequence[float] | None = None
     max_gap: int = 5  # missing input frames filled by interpolation; longer gaps restart
     # m/s: a frame whose joint moved faster than this since the last good frame is a tracker
     # glitch (sentinel, unit slip) and is held like a missing one; None: no check. The recorded
@@ -184,16 +188,23 @@ class PolicyOptions:
         if not (_finite(self.smoothing) and 0.0 <= self.smoothing < 1.0):
             raise ConfigError(f"smoothing={self.smoothing!r}: must be a number in [0, 1) "
                               "(0 = off)")
-        if self.max_delta is not None:
+        if self.max_delta is not None and self.max_velocity is not None:
+            raise ConfigError(f"max_delta={self.max_delta!r} and max_velocity="
+                              f"{self.max_velocity!r}: give one (max_delta per model step, "
+                              "max_velocity per second)")
+        for name, per in (("max_delta", "model step"), ("max_velocity", "second")):
+            value = getattr(self, name)
+            if value is None:
+                continue
             try:
-                md = numbers(self.max_delta)
+                md = numbers(value)
             except (TypeError, ValueError):
                 md = np.full(1, np.nan)
             # 0 would freeze the command; +inf lifts the limit for that joint
             if md.ndim > 1 or md.size == 0 or not (md > 0).all():
-                raise ConfigError(f"max_delta={self.max_delta!r}: must be > 0 (a number or one "
-                                  "per joint, command units per model step; inf = no limit for "
-                                  "that joint), or None to switch the rate limit off")
+                raise ConfigError(f"{name}={value!r}: must be > 0 (a number or one per joint, "
+                                  f"command units per {per}; inf = no limit for that joint), or "
+                                  "None to switch the rate limit off")
         if self.max_speed is not None and not _positive(self.max_speed):
             raise ConfigError(f"max_speed={self.max_speed!r}: must be a finite speed > 0 m/s, or "
                               "None to accept any jump between frames")
@@ -274,8 +285,10 @@ class ReactivePolicy:
         self.n_pos, self.frame_dim = len(self.layout), len(self.robot_layout)
         self.convention: RateConvention = rate_convention(info, opts.input_rate, opts.resample_step)
         self.limits = parse_limits(opts.limits, info)
-        self.max_delta = (None if opts.max_delta is None else
-                          self._vector(opts.max_delta, "max_delta", scalar_ok=True))
+        self.max_delta = (
+            self._vector(opts.max_delta, "max_delta", scalar_ok=True) if opts.max_delta is not None
+            else self._vector(opts.max_velocity, "max_velocity", scalar_ok=True)
+            / self.convention.model_rate if opts.max_velocity is not None else None)
         self.initial_command, initial_clamped = (
             (None, False) if opts.initial_command is None else
             self._command_arg(opts.initial_command, "initial_command", " (it is sent before the "
@@ -771,4 +784,8 @@ class ReactivePolicy:
         return (f"ReactivePolicy({self.info.name}, backend={self.backend}): observation "
                 f"{self.n_pos} = {', '.join(self.layout)}; command {self.frame_dim} = "
                 f"{', '.join(self.robot_layout)}; window {self.window}; "
-                f"{self.convention.describe()}; limits: {lim}")
+                f"{self.convention.describe()}; limits: {lim}"
+                + ("" if self.max_delta is None else
+                   f"; max change per model step: {np.array2string(self.max_delta, precision=4)}"
+                   f" ({np.array2string(self.max_delta * self.convention.model_rate, precision=4)}"
+                   " per s)"))
