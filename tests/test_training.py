@@ -392,3 +392,23 @@ def test_a_very_long_trajectory_is_warned_about_before_memory_runs_out(tmp_path,
         train("synthetic", tmp_path / "refit", config=TrainConfig(epochs=1, refit=True),
               progress=False, tensorboard=False)
     assert [r.filename for r in rec] == [__file__]  # once, at the user's call
+
+
+def test_a_stray_state_in_a_new_run_directory_neither_resumes_nor_skips_init_from(tmp_path):
+    """A state.pt left without a config.json (another run's): the new run starts fresh, is
+    initialised from --init-from as asked, and the stray file is named and removed."""
+    import shutil
+
+    from moveint.errors import MoveintWarning
+
+    src = train("synthetic", tmp_path / "src", config=TrainConfig(epochs=1), progress=False,
+                tensorboard=False)
+    new = tmp_path / "new"
+    new.mkdir()
+    shutil.copy(src / ck.STATE, new / ck.STATE)
+    with pytest.warns(MoveintWarning, match=r"state.pt without a run's config.json .* removed"):
+        train("synthetic", new, config=TrainConfig(epochs=1, init_from=str(src)), progress=False,
+              tensorboard=False)
+    cfg = ck.load_json(new / ck.CONFIG)
+    assert cfg["initialised_from"]["copied"] > 0
+    assert ck.load_state(new / ck.STATE)["epoch"] == 0  # its own first epoch, finished

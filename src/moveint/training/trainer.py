@@ -316,7 +316,9 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     if not config.refit:  # with refit, the selection run (same data) says it, once
         _warn_about_data(ds, val, config.val_fraction)
     init_record, init_weights = None, None
-    if config.init_from is not None and not (run / ck.STATE).exists():  # a resumed run has its own
+    # a resumed run has its own weights; a state.pt without the run's config.json is a stray one
+    # (start_run removes it), so a new run is initialised whatever lies in the directory
+    if config.init_from is not None and (saved is None or not (run / ck.STATE).exists()):
         with torch.random.fork_rng():  # check the source before a run directory is written
             probe = MoVEInt(model)
         init_weights = matching_weights(probe, Path(config.init_from))
