@@ -521,21 +521,26 @@ def test_fine_tuning_an_import_keeps_its_network_and_resume_names_init_from(tmp_
     assert set(taken) == {"activation", "head_activation", "decoder_output_activation"}
 
 
-def test_a_path_inside_args_gets_a_resave_recipe_that_works(tmp_path):
-    """args holding a pathlib.Path is refused (unpickling it is not allowed); the message's
-    recipe, run as printed, gives a file that imports."""
+def test_paths_inside_args_are_read_without_unpickling_code(tmp_path):
+    """args.results = Path(...) (as a training script writes it, on Linux or Windows) imports:
+    paths are rebuilt as pure paths, which runs no code from the file, and recorded as text.
+    Anything else outside the allowed objects is still refused, with no unsafe load advised."""
     import pathlib
-    import re
+
+    from moveint.training import checkpoint as ck
 
     model = write_original(tmp_path / "o.pth")
     args = argparse.Namespace(dataset="NuiSIPepper", activation="LeakyReLU",
-                              results=pathlib.Path("logs/x"))
+                              results=pathlib.PosixPath("logs/x"),
+                              ckpt=pathlib.PureWindowsPath("C:/runs/a.pth"))
     f = tmp_path / "p.pth"
     torch.save({"model": model.state_dict(), "epoch": 399, "args": args}, f)
-    with pytest.raises(CheckpointError, match="pathlib") as exc:
-        import_checkpoint(f, None, tmp_path / "r")
-    recipe = re.search(r"e\.g\. (ck = .*new_file\))", str(exc.value)).group(1)
-    new_file = tmp_path / "fixed.pth"
-    exec(recipe, {"torch": torch, "f": f, "new_file": new_file})  # noqa: S102 - the printed recipe
-    run = import_checkpoint(new_file, None, tmp_path / "r")
+    run = import_checkpoint(f, None, tmp_path / "r")
     assert load_model(run)[0].cfg.dataset == "nuisi-pepper"
+    saved = ck.load_json(run / ck.CONFIG)["imported"]["args"]
+    assert saved["results"] == "logs/x" and saved["ckpt"] == "C:\\runs\\a.pth"
+    torch.save({"model": model.state_dict(), "args": argparse.Namespace(
+        dataset="NuiSIPepper", sched=torch.optim.lr_scheduler.StepLR)}, tmp_path / "s.pth")
+    with pytest.raises(CheckpointError, match="could execute code") as exc:
+        import_checkpoint(tmp_path / "s.pth", None, tmp_path / "r2")
+    assert "weights_only=False" not in str(exc.value) and "StepLR" in str(exc.value)

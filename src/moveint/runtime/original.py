@@ -3,7 +3,8 @@
 The original file is a ``torch.save`` pickle: ``{"model": state_dict, "optimizer": ...,
 "epoch": int, "args": argparse.Namespace(latent_dim, num_components, hidden_sizes, std_reg,
 activation, dataset, ...)}``. It is read with ``torch.load(weights_only=True)`` allowing only
-``argparse.Namespace`` beyond tensors and plain containers, so nothing in the file can run code.
+``argparse.Namespace``, numpy scalars / dtypes and paths (rebuilt as pure paths) beyond tensors
+and plain containers (``ALLOWED_GLOBALS``), so nothing in the file can run code.
 
 Its layout is our ``MoVEInt`` with ``head_activation=True`` (activation after the MDN mean /
 log-std heads and after ``robot_mean``) and ``decoder_output_activation=True``; the only renamed
@@ -15,6 +16,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import pathlib
 import pickle
 import re
 import struct
@@ -45,12 +47,21 @@ ORIGINAL_DATASETS = {
 SUBSET_HINTS = {"UnimanualHandover": "handover-hhi", "BimanualHandover": "handover-hhi"}
 RENAMES = {"robot_std.weight": "robot_std.0.weight", "robot_std.bias": "robot_std.0.bias"}
 # argparse.Namespace, plus numpy scalars and dtypes (np.int64 / np.float64 values in args, e.g.
-# from a config loaded with numpy): rebuilding those runs no code from the file. The
-# numpy < 2 pickle name is allowed too.
+# from a config loaded with numpy) and filesystem paths (args.results = Path(...)): rebuilding
+# those runs no code from the file. The numpy < 2 pickle name is allowed too. Paths are rebuilt
+# as pure paths, which any OS can construct (a WindowsPath cannot be made on Linux).
 _np_scalar = np._core.multiarray.scalar if hasattr(np, "_core") else np.core.multiarray.scalar
 ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
                               (_np_scalar, "numpy.core.multiarray.scalar"),
-                              *(type(np.dtype(c)) for c in "?bhilqBHILQefdgUS")]
+                              *(type(np.dtype(c)) for c in "?bhilqBHILQefdgUS"),
+                              *((pure, f"pathlib.{name}") for pure, name in (
+                                  (pathlib.PurePosixPath, "PosixPath"),
+                                  (pathlib.PurePosixPath, "PurePosixPath"),
+                                  (pathlib.PureWindowsPath, "WindowsPath"),
+                                  (pathlib.PureWindowsPath, "PureWindowsPath")))]
+ALLOWED_NAMES = {"argparse.Namespace", "numpy.dtype", "numpy._core.multiarray.scalar",
+                 "numpy.core.multiarray.scalar", "pathlib.PosixPath", "pathlib.PurePosixPath",
+                 "pathlib.WindowsPath", "pathlib.PureWindowsPath"}
 
 
 # No unsafe load is suggested: loading such a file with weights_only=False would run any code it
@@ -134,18 +145,15 @@ def load_original(path: str | os.PathLike) -> dict[str, Any]:
             found = torch.serialization.get_unsafe_globals_in_checkpoint(str(path))
         except Exception:  # noqa: BLE001 - only used to improve the message
             found = []
-        extra = sorted(set(found) - {"argparse.Namespace", "numpy.dtype",
-                                     "numpy._core.multiarray.scalar", "numpy.core.multiarray.scalar"})
+        extra = sorted(set(found) - ALLOWED_NAMES)
         what = f" (it references {', '.join(extra[:6])})" if extra else ""
         raise CheckpointError(
             f"{path}: refused to load: the file needs objects other than tensors, plain "
-            f"containers, numpy scalars and argparse.Namespace{what}, and unpickling them could execute code "
-            "from the file. An original MoVEInt checkpoint holds only {model, optimizer, epoch, "
-            "args}; if you trust this file, re-save those entries with plain values, e.g. "
-            "ck = torch.load(f, weights_only=False); torch.save({'model': ck['model'], 'epoch': "
-            "int(ck['epoch']), 'args': {k: v if isinstance(v, (int, float, bool, list, tuple)) "
-            "or v is None else str(v) for k, v in vars(ck['args']).items()}}, new_file) (a "
-            "Path or another object inside args becomes its string).") from exc
+            f"containers, numpy scalars, paths and argparse.Namespace{what}, and unpickling them "
+            "could execute code from the file. An original MoVEInt checkpoint holds only "
+            "{model, optimizer, epoch, args}; whoever wrote it can re-save just those entries, "
+            "with plain values in args (numbers, strings, lists), from the training code's own "
+            "objects, then import that file.") from exc
     except Exception as exc:  # noqa: BLE001 - torch raises KeyError / AssertionError on damage
         raise CheckpointError(f"{path}: not a readable PyTorch checkpoint "
                               f"({type(exc).__name__}: {exc})") from exc
@@ -308,6 +316,8 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
 def _jsonable(v: Any) -> Any:
     if isinstance(v, np.generic) or (isinstance(v, torch.Tensor) and v.numel() == 1):
         v = v.item()  # a numpy scalar or a 0-d tensor (an epoch saved as a tensor): its value
+    if isinstance(v, pathlib.PurePath):
+        return str(v)
     if isinstance(v, str | int | float | bool) or v is None:
         return v
     if isinstance(v, list | tuple):
