@@ -219,15 +219,12 @@ def test_a_human_side_trained_on_other_data_is_named_beside_the_table(tmp_path):
     """MILD's / Bütepage's HHI stage on nuisi-hhi for nuisi-pepper (as published): the table
     says which data it read, which MoVEInt and HMM-GMR are not given."""
     from moveint.evaluation.compare import _other_data_notes
-    from moveint.training import checkpoint as ck
 
     runs = {"mild": {"human_model": {"dataset": "nuisi-hhi"}},
             "buetepage": {"human_side": {"mode": "hhi", "dataset": "nuisi-hhi"}},
             "own": {"human_side": {"mode": "robot-partner"}},
             "same": {"human_model": {"dataset": "nuisi-pepper"}}}
-    for name, cfg in runs.items():
-        ck.save_json(tmp_path / name / ck.CONFIG, cfg)
     for name in ("mild", "buetepage"):
-        (note,) = _other_data_notes([str(tmp_path / name)], "nuisi-pepper")
+        (note,) = _other_data_notes({name: runs[name]}, "nuisi-pepper")
         assert "trained on 'nuisi-hhi' training trajectories" in note and "alone" in note
-    assert _other_data_notes([str(tmp_path / "own"), str(tmp_path / "same")], "nuisi-pepper") == set()
+    assert _other_data_notes({k: runs[k] for k in ("own", "same")}, "nuisi-pepper") == set()

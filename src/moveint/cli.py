@@ -234,9 +234,12 @@ def _cross_validate(args: argparse.Namespace) -> None:
               jobs=args.jobs)
     results = cross_validate(args.dataset, args.out,
                              config=dataclasses.replace(default, **study), **kw)
-    info = mds.load(args.dataset, "train", args.data_dir).info  # the file read (cached load)
-    record = {"dataset": info.name, "data_file": info.file, "data_sha256": info.sha256,
-              "unit": info.error_unit, "setting": study, "results": results_to_dict(results)}
+    # the file the fold runs read, as they recorded it (no second load of the split)
+    cfg = ck.load_json(Path(results[0].run) / ck.CONFIG)
+    info = mds.info_for_run(cfg)
+    record = {"dataset": info.name, "data_file": cfg["data"]["file"],
+              "data_sha256": cfg["data"]["sha256"], "unit": info.error_unit, "setting": study,
+              "results": results_to_dict(results)}
     if args.against:
         # the reference: finished runs are re-used; missing ones are trained with the defaults
         reference = cross_validate(args.dataset, args.against, config=default, **kw)

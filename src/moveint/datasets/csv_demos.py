@@ -151,7 +151,7 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
         for k, c in enumerate(used):
             value = row[c].strip() if c < len(row) else "(missing)"
             try:
-                data[t, k] = float(value.replace(",", ".") if decimal_comma else value)
+                data[t, k] = _number(value, decimal_comma)
             except ValueError:
                 raise DataError(f"{path}: row {t + 2}, column '{names[c]}': {value!r} is not a "
                                 "number; every frame needs a value in every used column") from None
@@ -167,10 +167,15 @@ def read_csv(path: str | os.PathLike, human_joints: Sequence[str], robot_joints:
     col = next((header[c] for c in TIME_COLUMNS if c in header), None)
     try:  # a time column is optional: one that does not parse is not checked
         stamps = None if col is None else np.array(
-            [float(r[col].strip().replace(",", ".") if decimal_comma else r[col]) for r in rows[1:]])
+            [_number(r[col], decimal_comma) for r in rows[1:]])
     except (ValueError, IndexError):
         stamps = None
     return human, robot, stamps
+
+
+def _number(cell: str, decimal_comma: bool) -> float:
+    """One CSV cell as a float; with ``decimal_comma`` a ',' is the decimal point."""
+    return float(cell.replace(",", ".") if decimal_comma else cell)
 
 
 def stamp_rate(stamps: np.ndarray) -> float | None:

@@ -452,8 +452,10 @@ def _laid_out_as(layout: tuple[int | None, str | None] | str, want: object) -> b
     return all(got is None or got == w for got, w in zip(layout, want, strict=True))
 
 
-def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
+def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> bool:
     """Refuse a file that is clearly another dataset's; warn when it is not the published file.
+    Returns whether it is or may be the published file (no checksum is published for Bütepage
+    HHI and Handovers), whose action order the protocol's ranges describe.
 
     A file whose sha256 is the published one is right by definition. Otherwise, trajectory
     counts that differ from this dataset's published ones but equal another upstream file's on
@@ -464,7 +466,7 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
     """
     info_ = spec.info
     if info_.sha256 is not None and read.sha256 == info_.sha256:
-        return
+        return True
     published, folder = _published_sizes(), _folder(info_)
     sizes = _file_sizes(spec, read.arrays)
     layout = _layout(read.arrays)
@@ -493,6 +495,8 @@ def _check_file(name: str, spec: DatasetSpec, path: Path, read: _Read) -> None:
             f"comparable with the paper's Table II. Fix: `moveint data download {name}` "
             "restores the published file (ignore this if you changed the data on purpose).",
             UnpublishedDataWarning)
+        return False
+    return True
 
 
 @functools.lru_cache(maxsize=4)
@@ -527,10 +531,8 @@ def load(name: str, split: str = "train", data_dir: str | os.PathLike | None = N
         if found is None:
             raise _missing(name, data_dir)
         read = _read_file(found)
-        _check_file(name, spec, found, read)
+        published = _check_file(name, spec, found, read)
         path, arrays, sha = found, read.arrays, read.sha256
-        # no published checksum (Bütepage HHI, Handovers): it may be the upstream file
-        published = spec.info.sha256 is None or sha == spec.info.sha256
     trajectories = spec.reader(path, arrays, split, published=published)
     if not trajectories:
         raise DataError(f"{path}: split '{split}' holds no trajectory")

@@ -101,9 +101,10 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
         paper_omitted = paper_omitted or results[0].paper_note()
         dev = {r.deviation for r in results if getattr(r, "deviation", "")}
         dev |= {r.unseen_note().removeprefix("note: ") for r in results if r.unseen}
-        dev |= _other_data_notes([r.run for r in results], info.name)
+        configs = {r.run: ck.load_json(Path(r.run) / ck.CONFIG) for r in results}  # read once
+        dev |= _other_data_notes(configs, info.name)
         if m == "moveint":
-            dev |= _selection_notes([r.run for r in results])
+            dev |= _selection_notes(configs)
         if dev:
             notes[m] = "; ".join(sorted(dev))
     if not rows:
@@ -111,12 +112,12 @@ def compare(dataset: str, methods: list[str] | None = None, seeds: list[int] | N
     return Comparison(info.name, info.error_unit, seeds, rows, notes, paper_omitted, epochs)
 
 
-def _other_data_notes(runs: list[str], dataset: str) -> set[str]:
+def _other_data_notes(configs: dict[str, dict], dataset: str) -> set[str]:
     """The data a method's human side was trained on when it is not ``dataset``'s (MILD's and
-    Bütepage's HHI stage for an HRI dataset, as published): a fair reading must know it."""
+    Bütepage's HHI stage for an HRI dataset, as published): a fair reading must know it.
+    ``configs``: run directory -> its config.json."""
     out = set()
-    for r in runs:
-        cfg = ck.load_json(Path(r) / ck.CONFIG)
+    for cfg in configs.values():
         source = ((cfg.get("human_model") or {}).get("dataset")
                   or (cfg.get("human_side") or {}).get("dataset"))
         if source and name_of(source) != dataset:
@@ -126,11 +127,10 @@ def _other_data_notes(runs: list[str], dataset: str) -> set[str]:
     return out
 
 
-def _selection_notes(runs: list[str]) -> set[str]:
+def _selection_notes(configs: dict[str, dict]) -> set[str]:
     """Where PROTOCOL's "the checkpoint picked on it" does not hold: runs whose validation
     split came out empty (own data with < 3 demonstrations of every action)."""
-    configs = {Path(r).name: ck.load_json(Path(r) / ck.CONFIG) for r in runs}
-    empty = [name for name, cfg in configs.items()  # a refit run selects on its "select" run
+    empty = [Path(run).name for run, cfg in configs.items()  # a refit run selects on "select"
              if "refit" not in cfg and not (cfg.get("splits") or {}).get("val", [None])]
     return ({f"{', '.join(empty)}: the validation split was empty, so the last epoch was kept "
              "(no model selection)"} if empty else set())

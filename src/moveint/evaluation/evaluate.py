@@ -6,6 +6,7 @@ import csv
 import dataclasses
 import os
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -86,25 +87,30 @@ def check_fits(run: Path, cfg: dict, ds: InteractionDataset) -> None:
 
 
 def result_for(run: Path, cfg: dict, ds: InteractionDataset, predictions: list[np.ndarray],
-               data_dir: str | os.PathLike | None = None, dataset: str | None = None) -> EvalResult:
+               data_dir: str | os.PathLike | None = None, dataset: str | None = None,
+               train: Callable[[], InteractionDataset] | None = None) -> EvalResult:
     """The ``EvalResult`` of a run's predicted target windows on ``ds`` (one per trajectory):
-    Table II scores, the data read, and the scored actions the run never trained on."""
+    Table II scores, the data read, and the scored actions the run never trained on.
+    ``train``: gives the run's training split (a caller's cache), else it is loaded."""
     scores = score(ds, predictions)
     return EvalResult(str(run), ds.name, ds.split, ds.info.error_unit, scores,
                       cfg.get("method", "moveint"), cfg.get("deviation", ""),
                       data_file=ds.info.file, data_sha256=ds.info.sha256,
-                      unseen=_unseen(cfg, ds, [s.action for s in scores], data_dir, dataset, run))
+                      unseen=_unseen(cfg, ds, [s.action for s in scores], data_dir, dataset, run,
+                                     train))
 
 
 def _unseen(cfg: dict, ds: InteractionDataset, scored: list[str], data_dir: str | os.PathLike | None,
-            dataset: str | None, run: Path) -> list[str]:
+            dataset: str | None, run: Path,
+            given: Callable[[], InteractionDataset] | None = None) -> list[str]:
     """Scored actions the run had no training trajectory of (a score of an unseen action)."""
     if ds.split == "train":
         return []
     fit = (cfg.get("splits") or {}).get("fit")
     with warnings.catch_warnings():  # the same file: its warnings were given for the split
         warnings.simplefilter("ignore", MoveintWarning)
-        train = load_for_run(cfg, "train", data_dir, dataset, run)
+        train = given() if given is not None else load_for_run(cfg, "train", data_dir, dataset,
+                                                                run)
     fitted = None if fit is None else set(fit)
     seen = {t.action for t in train if fitted is None or t.index in fitted}
     return [a for a in scored if ds.info.action_names.index(a) not in seen]

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from fractions import Fraction
@@ -182,9 +183,15 @@ def limits_json(names: tuple[str, ...], lims: tuple[np.ndarray, np.ndarray] | No
     return json.dumps({n: [a, b] for n, a, b in zip(names, lo, hi, strict=True)})
 
 
-def run_limits(run_dir: str | os.PathLike) -> object:
+def is_default(limits: object) -> bool:
+    """Whether ``limits`` asks for the default ("default"; an array never does)."""
+    return isinstance(limits, str) and limits == "default"
+
+
+def run_limits(run_dir: str | os.PathLike, info: DatasetInfo | None = None) -> object:
     """The limits stored with the run (``LIMITS_FILE``; None: stored as 'no limits'), or
-    "default" (the dataset's table, e.g. Pepper's) when the run stores none."""
+    "default" (the dataset's table, e.g. Pepper's) when the run stores none. With ``info`` the
+    contents are checked too: a hand-edited file's errors name it."""
     path = Path(run_dir) / LIMITS_FILE
     if not path.is_file():
         return "default"
@@ -196,8 +203,18 @@ def run_limits(run_dir: str | os.PathLike) -> object:
     if value is not None and not isinstance(value, dict):
         raise ConfigError(f"{path}: expected {{joint: [lo, hi]}} or null, found {value!r}; "
                           "write it again with moveint.runtime.save_limits(run, limits)")
-    return value if value is None else {k: tuple(v) if isinstance(v, list) else v
-                                        for k, v in value.items()}
+    if value is not None:
+        value = {k: tuple(v) if isinstance(v, list) else v for k, v in value.items()}
+    if info is not None:
+        try:
+            with warnings.catch_warnings():  # a doubtful bound is said where the limits are used
+                warnings.simplefilter("ignore", MoveintWarning)
+                parse_limits(value, info)
+        except ConfigError as exc:
+            raise ConfigError(f"{path}: {exc}. Write it again with "
+                              "moveint.runtime.save_limits(run, limits) (JSON has no inf: null "
+                              "leaves a side unbounded)") from None
+    return value
 
 
 def save_limits(run_dir: str | os.PathLike, limits: object,
@@ -210,7 +227,12 @@ def save_limits(run_dir: str | os.PathLike, limits: object,
         from moveint.runtime.weights import read_config
 
         info = registry.info_for_run(read_config(run_dir))
-    lims = parse_limits(limits, info)
+    return write_limits(run_dir, info, parse_limits(limits, info))
+
+
+def write_limits(run_dir: str | os.PathLike, info: DatasetInfo,
+                 lims: tuple[np.ndarray, np.ndarray] | None) -> Path:
+    """``save_limits`` for limits already parsed (``parse_limits``)."""
     table = default_limits(info)
     if table is not None and lims is not None:  # e.g. one Pepper joint given: the rest free
         freed = [n for n, lo, hi, tlo, thi in zip(info.robot_layout, *lims, *table, strict=True)

@@ -29,7 +29,13 @@ import numpy as np
 
 from moveint.datasets.download import sha256_of
 from moveint.errors import CheckpointError
-from moveint.runtime.conventions import limits_json, parse_limits, run_limits, save_limits
+from moveint.runtime.conventions import (
+    is_default,
+    limits_json,
+    parse_limits,
+    run_limits,
+    write_limits,
+)
 from moveint.runtime.weights import WEIGHTS, read_config
 
 ONNX_FILE = "model.onnx"
@@ -69,8 +75,8 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     run = Path(run_dir)
     model, cfg = load_model(run)
     info = registry.info_for_run(cfg)
-    given = not (isinstance(limits, str) and limits == "default")
-    lims = parse_limits(limits if given else run_limits(run), info)
+    given = not is_default(limits)
+    lims = parse_limits(limits if given else run_limits(run, info), info)
     # The output keeps the name `command` and is made safe to send (clamped) rather than renamed:
     # the clamp is stateless, so graph and ReactivePolicy (which clamps last) agree on it; the
     # stateful stages cannot live in a one-step graph without extra state inputs, so their
@@ -119,7 +125,7 @@ def export_onnx(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         if err > 1e-4:
             raise CheckpointError(f"{dest}: onnxruntime disagrees with PyTorch by {err:.2e}")
     if given:  # checked: the run's limits from now on, for every backend (not only this graph)
-        save_limits(run, limits, info)
+        write_limits(run, info, lims)
     return dest
 
 
@@ -252,8 +258,9 @@ class OnnxStep:
                               ).astype(np.float64)
 
 
-def check_onnx_for_run(step: OnnxStep, run_dir: str | os.PathLike, path: Path) -> None:
-    """Refuse an export made from other weights or for another dataset than ``run_dir``."""
+def check_onnx_for_run(step: OnnxStep, run_dir: str | os.PathLike, path: Path) -> dict[str, Any]:
+    """Refuse an export made from other weights or for another dataset than ``run_dir``;
+    returns the run's config (read once for both)."""
     run = Path(run_dir)
     cfg = read_config(run)
     meta = step.metadata
@@ -264,3 +271,4 @@ def check_onnx_for_run(step: OnnxStep, run_dir: str | os.PathLike, path: Path) -
     if want and (run / WEIGHTS).is_file() and sha256_of(run / WEIGHTS) != want:
         raise CheckpointError(f"{path}: exported from other weights than {run / WEIGHTS} (stale "
                               f"export); re-run `moveint export {run} --format onnx`")
+    return cfg

@@ -36,6 +36,7 @@ from moveint.runtime.conventions import (
     SAME_RATE,
     ObservationError,
     RateConvention,
+    is_default,
     parse_limits,
     position_layout,
     rate_convention,
@@ -242,7 +243,7 @@ def _integer(v: object) -> bool:
 def _make_backend(name: str, run: Path, weights: str, onnx_path: str | os.PathLike | None
                   ) -> tuple[StepFunction, dict[str, Any]]:
     from moveint.runtime import kernels
-    from moveint.runtime.weights import load_policy_weights, read_config
+    from moveint.runtime.weights import load_policy_weights
 
     if name not in BACKENDS:
         raise ValueError(f"unknown backend '{name}'; choose one of {', '.join(BACKENDS)}")
@@ -259,8 +260,7 @@ def _make_backend(name: str, run: Path, weights: str, onnx_path: str | os.PathLi
 
         path = Path(onnx_path) if onnx_path is not None else run / ONNX_FILE
         step = OnnxStep(path, run=run)
-        check_onnx_for_run(step, run, path)
-        return step, read_config(run)
+        return step, check_onnx_for_run(step, run, path)
     w, cfg = load_policy_weights(run, weights)
     return (kernels.NumbaStep(w) if name == "numba" else kernels.NumpyStep(w)), cfg
 
@@ -285,10 +285,12 @@ class ReactivePolicy:
         self.n_pos, self.frame_dim = len(self.layout), len(self.robot_layout)
         self.convention: RateConvention = rate_convention(info, opts.input_rate, opts.resample_step)
         self.limits = parse_limits(opts.limits, info)
-        self.max_delta = (
-            self._vector(opts.max_delta, "max_delta", scalar_ok=True) if opts.max_delta is not None
-            else self._vector(opts.max_velocity, "max_velocity", scalar_ok=True)
-            / self.convention.model_rate if opts.max_velocity is not None else None)
+        self.max_delta: np.ndarray | None = None
+        if opts.max_delta is not None:
+            self.max_delta = self._vector(opts.max_delta, "max_delta", scalar_ok=True)
+        elif opts.max_velocity is not None:  # per second -> per model step
+            self.max_delta = (self._vector(opts.max_velocity, "max_velocity", scalar_ok=True)
+                              / self.convention.model_rate)
         self.initial_command, initial_clamped = (
             (None, False) if opts.initial_command is None else
             self._command_arg(opts.initial_command, "initial_command", " (it is sent before the "
@@ -352,16 +354,9 @@ class ReactivePolicy:
         step, cfg = _make_backend(backend, run, weights, onnx_path)
         info = registry.info_for_run(cfg)
         exported = getattr(step, "metadata", {}).get("moveint.limits")  # an ONNX file's
-        given = not (isinstance(opts.limits, str) and opts.limits == "default")
+        given = not is_default(opts.limits)
         # save_limits / export --limits; "default" when none stored (not read when given)
-        stored = "default" if given else run_limits(run)
-        if stored != "default":  # a hand-edited file: its errors name it
-            try:
-                parse_limits(stored, info)
-            except ConfigError as exc:
-                raise ConfigError(f"{run / LIMITS_FILE}: {exc}. Write it again with "
-                                  "moveint.runtime.save_limits(run, limits) (JSON has no inf: "
-                                  "null leaves a side unbounded)") from None
+        stored = "default" if given else run_limits(run, info)
         if not given:  # the run's stored limits, else those the ONNX file was exported with,
             # else the dataset's table
             use = stored if stored != "default" or exported is None else json.loads(exported)

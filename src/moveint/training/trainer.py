@@ -70,11 +70,12 @@ class TrainConfig(JsonConfig):
     def __post_init__(self) -> None:
         def bad(name: str, want: str) -> ConfigError:
             return ConfigError(f"TrainConfig.{name} = {getattr(self, name)!r}: must be {want}")
+        for name in ("seed", "val_seed", "epochs", "patience", "num_threads"):
+            if (n := whole_number(getattr(self, name))) is not None:  # np ints: JSON needs int
+                setattr(self, name, n)
+
         def whole(v: object) -> bool:
             return whole_number(v) is not None
-        for name in ("seed", "val_seed", "epochs", "patience", "num_threads"):
-            if isinstance(getattr(self, name), np.integer):  # e.g. from np.arange: JSON needs int
-                setattr(self, name, int(getattr(self, name)))
         for name in ("seed", "val_seed"):
             if not whole(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a whole number >= 0")
@@ -325,7 +326,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         init_record = {"run": str(config.init_from), "copied": len(init_weights),
                        "not_copied": sorted(set(probe.state_dict()) - set(init_weights)),
                        "architecture_taken": inherited}
-    if not (run / ck.CONFIG).exists():
+    if saved is None:
         ck.start_run(run, ck.run_config(
             "moveint", ds.info, model.to_dict(), train=config.to_dict(),
             observation_stats=ds.position_stats(),  # training split only (runtime checks)

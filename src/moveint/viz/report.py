@@ -88,22 +88,24 @@ def analyse_run(run: str | os.PathLike, split: str = "test",
     key = (cfg.get("dataset"), split, str(registry.resolve_data_dir(cfg, data_dir)),
            source or registry.dataset_source(cfg))
     cache = _cache if _cache is not None else {}
-    if key not in cache:
-        cache[key] = load_split(cfg, split, data_dir, source)
-    ds: InteractionDataset = cache[key]
+
+    def cached(split: str) -> InteractionDataset:
+        k = (*key[:1], split, *key[2:])
+        if k not in cache:
+            cache[k] = load_split(cfg, split, data_dir, source)
+        return cache[k]
+
+    ds = cached(split)
     check_fits(run, cfg, ds)
     outs = [predictor.predict_trajectory(t, ds.info) for t in ds]
     method = str(cfg.get("method", "moveint"))
-    result = result_for(run, cfg, ds, [o["robot"] for o in outs], data_dir, source)
+    result = result_for(run, cfg, ds, [o["robot"] for o in outs], data_dir, source,
+                        train=lambda: cached("train"))  # N runs of one dataset: read once
     rep = RunReport(run, cfg, result)
-    if method == "hmm-gmr":  # fitted by EM per grid point, no epochs: selection.jsonl instead
-        rep.curves_note = ("HMM-GMR is fitted by EM, without epochs: no training curves "
-                           f"(its grid of validation errors is in {run / 'selection.jsonl'})")
-    else:
-        try:
-            rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
-        except MoveintError as exc:
-            rep.curves_note = str(exc)
+    try:
+        rep.curves_png = figure_png(plot_training_curves(run, dpi=dpi))
+    except MoveintError as exc:  # e.g. HMM-GMR: no epochs, so no curves
+        rep.curves_note = str(exc)
     if figures:
         actions = ds.actions
         for a, name in enumerate(ds.info.action_names):
