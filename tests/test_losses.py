@@ -47,6 +47,23 @@ def test_temporal_closeness_hand_computed():
     torch.testing.assert_close(losses.temporal_closeness(mu), torch.tensor(want))
 
 
+def test_original_temporal_reduction_hand_computed():
+    """The original code's form sums the squared change over the components and averages the
+    exp over the latent dims; the paper's sums over latent dims and averages over components."""
+    mu = torch.tensor([[[0.0, 0.0], [0.0, 0.0]],  # (K=2, N=2, Z=2)
+                       [[1.0, 0.0], [2.0, 0.0]]])
+    # squared change per (component, dim): [[1, 0], [4, 0]]
+    original = 1 - (math.exp(-(1 + 4)) + math.exp(-(0 + 0))) / 2  # over Z of exp(-sum over N)
+    paper = 1 - (math.exp(-(1 + 0)) + math.exp(-(4 + 0))) / 2  # over N of exp(-sum over Z)
+    assert abs(original - paper) > 0.1
+    torch.testing.assert_close(losses.temporal_closeness_original(mu), torch.tensor([0.0, original]))
+    torch.testing.assert_close(losses.temporal_closeness(mu), torch.tensor([0.0, paper]))
+    alpha = torch.full((2, 2), 0.5)
+    torch.testing.assert_close(
+        losses.separation_loss(mu, alpha, "original") - losses.separation_loss(mu, alpha),
+        torch.tensor([0.0, original - paper]))
+
+
 def test_entropy_cost_hand_computed():
     alpha = torch.tensor([[0.5, 0.5, 0.0], [1.0, 0.0, 0.0], [0.2, 0.3, 0.5]])
     want = [math.log(0.5), 0.0, 0.2 * math.log(0.2) + 0.3 * math.log(0.3) + 0.5 * math.log(0.5)]

@@ -76,6 +76,31 @@ def test_same_seed_same_loss_and_weights():
     assert all(torch.equal(s1[k], s2[k]) for k in s1)
 
 
+def test_temporal_reduction_setting_reaches_the_loss():
+    from dataclasses import replace
+
+    from moveint.errors import ConfigError
+    from moveint.models import losses
+
+    torch.manual_seed(0)
+    paper = MoVEInt(MoVEIntConfig(90, 20))
+    orig = MoVEInt(replace(paper.cfg, temporal_reduction="original"))
+    orig.load_state_dict(paper.state_dict())
+    x = torch.randn(30, 90, generator=torch.Generator().manual_seed(1))
+    y = torch.randn(30, 20, generator=torch.Generator().manual_seed(2))
+    with torch.no_grad():
+        a = paper.loss(x, y, torch.Generator().manual_seed(3))
+        b = orig.loss(x, y, torch.Generator().manual_seed(3))
+    assert a.recon_vae == b.recon_vae and a.kl == b.kl  # same weights and noise: only L_sep moves
+    with torch.no_grad():
+        mdn = orig.human_encoder(x)
+        want = losses.separation_loss(mdn.mu, mdn.alpha, "original").mean()
+    torch.testing.assert_close(b.sep, want)
+    assert abs((a.sep - b.sep).item()) > 1e-4
+    with pytest.raises(ConfigError, match="temporal_reduction"):
+        MoVEIntConfig(90, 20, temporal_reduction="sum")
+
+
 def test_safetensors_round_trip_bitwise(tmp_path):
     torch.manual_seed(0)
     model = MoVEInt(MoVEIntConfig(90, 35)).eval()

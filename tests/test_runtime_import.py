@@ -79,6 +79,7 @@ def test_import_matches_the_original_forward(tmp_path):
     run = import_checkpoint(tmp_path / "final_399.pth", "nuisi-pepper", tmp_path / "run")
     model, cfg = load_model(run)
     assert cfg["model"]["head_activation"] and cfg["model"]["decoder_output_activation"]
+    assert cfg["model"]["temporal_reduction"] == "original"  # how the original code trained it
     assert cfg["imported"]["epoch"] == 399 and cfg["imported"]["args"]["dataset"] == "NuiSIPepper"
     x = torch.randn(40, 90) * 0.3
     want = ref.predict(x)

@@ -412,3 +412,78 @@ def test_a_stray_state_in_a_new_run_directory_neither_resumes_nor_skips_init_fro
     cfg = ck.load_json(new / ck.CONFIG)
     assert cfg["initialised_from"]["copied"] > 0
     assert ck.load_state(new / ck.STATE)["epoch"] == 0  # its own first epoch, finished
+
+
+def test_recipe_settings_are_checked():
+    assert TrainConfig().val_fraction == 0.15 and TrainConfig().recipe == "paper"
+    assert TrainConfig(recipe="original").val_fraction == 0.0
+    assert TrainConfig(recipe="original", val_fraction=0).val_fraction == 0  # its own value
+    with pytest.raises(ConfigError, match="recipe"):
+        TrainConfig(recipe="orig")
+    with pytest.raises(ConfigError, match="not val_fraction 0.2"):
+        TrainConfig(recipe="original", val_fraction=0.2)
+    for kw in ({"patience": 5}, {"refit": True}):
+        with pytest.raises(ConfigError, match="keeps the last epoch"):
+            TrainConfig(recipe="original", **kw)
+    # a run written before recipes existed reads as the paper recipe with its own split
+    old = {k: v for k, v in TrainConfig().to_dict().items() if k != "recipe"}
+    assert TrainConfig.from_dict(old) == TrainConfig()
+
+
+def test_original_recipe_is_the_original_codes_setup(tmp_path, capsys):
+    from moveint.models import MoVEIntConfig
+
+    run = train("synthetic", tmp_path / "o", config=TrainConfig(epochs=2, recipe="original"),
+                progress=False, tensorboard=False)
+    cfg = json.loads((run / ck.CONFIG).read_text())
+    assert cfg["train"]["val_fraction"] == 0.0 and cfg["splits"]["val"] == []
+    assert cfg["model"]["head_activation"] and cfg["model"]["decoder_output_activation"]
+    assert cfg["model"]["temporal_reduction"] == "original"
+    best, last = _weights(run, ck.BEST), _weights(run)
+    assert all(torch.equal(best[k], last[k]) for k in best)  # the last epoch, no selection
+    assert "original code's recipe" in evaluate(run, "test").deviation
+    default = train("synthetic", tmp_path / "p", config=TrainConfig(epochs=2),
+                    progress=False, tensorboard=False)
+    d = json.loads((default / ck.CONFIG).read_text())
+    assert "deviation" not in d and d["model"]["temporal_reduction"] == "paper"
+    assert not d["model"]["head_activation"]
+    # a model given explicitly is not changed behind the caller's back
+    info = mds.load("synthetic", "train").info
+    with pytest.raises(ConfigError, match="head_activation False"):
+        train("synthetic", tmp_path / "x", model=MoVEIntConfig.for_dataset(info),
+              config=TrainConfig(epochs=1, recipe="original"), progress=False, tensorboard=False)
+    assert not (tmp_path / "x").exists()
+    # --init-from: the source's architecture must be the recipe's; its loss settings are not
+    with pytest.raises(ConfigError, match="than the --init-from run .*head_activation False"):
+        train("synthetic", tmp_path / "x", config=TrainConfig(epochs=1, recipe="original",
+                                                              init_from=str(default)),
+              progress=False, tensorboard=False)
+    tuned = train("synthetic", tmp_path / "t", config=TrainConfig(epochs=1, recipe="original",
+                                                                  init_from=str(run)),
+                  progress=False, tensorboard=False)
+    assert json.loads((tuned / ck.CONFIG).read_text())["model"]["temporal_reduction"] == "original"
+    # a run written before recipes existed (no recipe / temporal_reduction keys), trained on all
+    # trajectories: its defaults are filled in, so it is not taken for an original-recipe run
+    old = train("synthetic", tmp_path / "old", config=TrainConfig(epochs=1, val_fraction=0.0),
+                progress=False, tensorboard=False)
+    c = json.loads((old / ck.CONFIG).read_text())
+    del c["train"]["recipe"], c["model"]["temporal_reduction"]
+    (old / ck.CONFIG).write_text(json.dumps(c))
+    with pytest.raises(CheckpointError, match="recipe 'paper' \\(run\\) vs 'original'"):
+        train("synthetic", old, config=TrainConfig(epochs=1, recipe="original"), resume=True,
+              progress=False, tensorboard=False)
+    from moveint.evaluation.reproduce import check_reusable
+
+    with pytest.raises(CheckpointError, match="recipe"):
+        check_reusable(old, 0, 1, {"recipe": "original"})
+    check_reusable(old, 0, 1, {"recipe": "paper", "val_fraction": 0.0})
+    # reproduce keeps the recipe's runs apart from the default's and labels the table
+    root = tmp_path / "rep"
+    assert main(["reproduce", "--seeds", "0", "--epochs", "2", "--out", str(root), "--jobs", "1",
+                 "--recipe", "original"]) == 0
+    assert "moveint, the original code's recipe, test split" in capsys.readouterr().out
+    assert (root / "synthetic" / "moveint-original-seed0" / ck.CONFIG).is_file()
+    assert not (root / "synthetic" / "moveint-seed0").exists()
+    assert main(["train", "--dataset", "synthetic", "--out", str(tmp_path / "y"), "--recipe",
+                 "original", "--val-fraction", "0.1"]) == 2
+    assert "recipe 'original' trains on all training trajectories" in capsys.readouterr().err

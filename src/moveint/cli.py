@@ -100,12 +100,18 @@ def _data_from_csv(args: argparse.Namespace) -> None:
     print(f"next: moveint train --dataset {path} --out runs/{Path(path).stem}-s0")
 
 
+RECIPE_HELP = ("paper (default): PROTOCOL.md §5, the model selected on a validation split; "
+               "original: the original code's recipe (all training trajectories, last epoch, its "
+               "output activations and temporal-term reduction), to compare like with like with "
+               "the 'orig. code' column")
+
 DATASET_HELP = ("a registered dataset (`moveint data list`) or the path of an own-demonstrations "
                 "file (.npz written by moveint.datasets.save_demos)")
 
 
 # `moveint train` flags that set a TrainConfig field (None: not given on the command line)
-TRAIN_FLAGS = ("epochs", "seed", "lr", "patience", "device", "refit", "val_fraction", "init_from")
+TRAIN_FLAGS = ("epochs", "seed", "lr", "patience", "device", "refit", "val_fraction", "init_from",
+               "recipe")
 
 
 def _train_flags(args: argparse.Namespace) -> dict:
@@ -145,10 +151,12 @@ def _train(args: argparse.Namespace) -> None:
         if args.out and Path(args.out).resolve() != Path(args.resume).resolve():
             raise ConfigError(f"--resume {args.resume} continues that run in its own directory; "
                               f"drop --out {args.out} (or train a new run with --out alone)")
-        if (Path(args.resume) / "config.json").is_file():
+        started = (Path(args.resume) / "config.json").is_file()
+        if started:
             _check_resume_flags(args)
+        # a run killed before its config was written starts with the flags given now
         run = train(args.dataset or _saved_dataset(args.resume), args.resume, resume=True,
-                    data_dir=args.data_dir)
+                    data_dir=args.data_dir, config=None if started else _train_config(args))
     else:
         if not args.dataset or not args.out:
             raise SystemExit("moveint train: --dataset and --out are required (or --resume RUN)")
@@ -196,9 +204,14 @@ def _reproduce(args: argparse.Namespace) -> None:
     name = name_of(args.dataset)  # own demonstrations: the name in the file, not its path
     print(f"reproduce {name}: seeds {args.seeds}, {epochs} epochs, runs in "
           f"{Path(args.out) / name}")
+    from moveint.training import TrainConfig
+
+    TrainConfig(recipe=args.recipe, refit=args.refit)  # refuse a clash before anything is logged
     results, rows = reproduce(args.dataset, args.seeds, args.out, epochs, args.data_dir,
-                              args.jobs, device=args.device, refit=args.refit)
-    print(format_summary(name, results[0].unit, args.seeds, rows, note=results[0].paper_note()))
+                              args.jobs, device=args.device, refit=args.refit, recipe=args.recipe)
+    label = "moveint" if args.recipe == "paper" else f"moveint, the {args.recipe} code's recipe"
+    print(format_summary(name, results[0].unit, args.seeds, rows, method=label,
+                         note=results[0].paper_note()))
 
 
 def _compare(args: argparse.Namespace) -> None:
@@ -322,8 +335,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "training trajectories for that many epochs (twice the time)")
     tr.add_argument("--val-fraction", type=float, default=None,
                     help="share of each action's training trajectories held out for model "
-                         "selection (default 0.15); 0 trains on all of them and keeps the last "
-                         "epoch, as the original code did")
+                         "selection (default 0.15; 0 with --recipe original); 0 trains on all of "
+                         "them and keeps the last epoch, as the original code did")
+    tr.add_argument("--recipe", choices=["paper", "original"], default=None, help=RECIPE_HELP)
     tr.add_argument("--init-from", metavar="RUN_DIR", default=None,
                     help="start from another run's weights where names and shapes match (e.g. a "
                          "nuisi-hhi run for nuisi-pepper: the human MDN and inner robot layers)")
@@ -350,6 +364,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--device", default="cpu")
     rp.add_argument("--refit", action="store_true",
                     help="refit each seed on all training trajectories (see `train --refit`)")
+    rp.add_argument("--recipe", choices=["paper", "original"], default="paper", help=RECIPE_HELP)
     rp.set_defaults(func=_reproduce)
 
     from moveint.evaluation.paper import DEFAULT_METHODS

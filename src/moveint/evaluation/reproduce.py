@@ -17,6 +17,7 @@ from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
 from moveint.training.methods import check_plan, get_method
 from moveint.training.parallel import run_calls
+from moveint.training.trainer import TrainConfig
 
 
 @dataclass
@@ -37,8 +38,12 @@ class SeedSummary:
         return pm(self.mean, self.seed_std)
 
 
-def run_dir_for(root: Path, dataset: str, seed: int, method: str = "moveint") -> Path:
-    return root / name_of(dataset) / f"{method}-seed{seed}"  # a demos file: its name, not its path
+def run_dir_for(root: Path, dataset: str, seed: int, method: str = "moveint",
+                recipe: str | None = None) -> Path:
+    """``root/DATASET/METHOD-seedS``; another recipe than the default gets its own directories
+    (``moveint-original-seed0``), so both can live under one root."""
+    tag = method if recipe in (None, "paper") else f"{method}-{recipe}"
+    return root / name_of(dataset) / f"{tag}-seed{seed}"  # a demos file: its name, not its path
 
 
 def _is_finished(run: Path) -> bool:
@@ -61,8 +66,10 @@ def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any], method
     fit checks every setting."""
     asked = {"seed": seed, "epochs": epochs, **kw}
     ignored = set(get_method(method).ignores)
-    ck.check_settings(run, ck.load_json(run / ck.CONFIG).get("train", {}),
-                      {k: v for k, v in asked.items() if k not in ignored})
+    saved = ck.load_json(run / ck.CONFIG).get("train", {})
+    if method == "moveint" and saved:  # with the defaults it took for keys it predates (recipe)
+        saved = TrainConfig.from_dict(saved).to_dict()
+    ck.check_settings(run, saved, {k: v for k, v in asked.items() if k not in ignored})
 
 
 def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
@@ -70,7 +77,7 @@ def train_seeds(dataset: str, seeds: list[int], root: Path, epochs: int = 400,
                 log: Callable[[str], None] = print, **kw: Any) -> list[Path]:
     """Train (or resume) every seed's run of ``method``; finished runs are re-used."""
     seeds, epochs = check_plan(seeds, epochs)
-    runs = [run_dir_for(root, dataset, s, method) for s in seeds]
+    runs = [run_dir_for(root, dataset, s, method, kw.get("recipe")) for s in seeds]
     todo, stopped = [], []
     dd = None if data_dir is None else str(data_dir)
     for seed, run in zip(seeds, runs, strict=True):

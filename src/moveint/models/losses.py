@@ -49,8 +49,24 @@ def temporal_closeness(mu: torch.Tensor) -> torch.Tensor:
 
     ``mu`` (K, N, Z) for consecutive windows of one trajectory -> (K,).
     """
-    d2 = (mu[1:] - mu[:-1]).square().sum(-1)  # (K-1, N)
+    return _closeness(mu, summed=-1)  # sum over Z -> (K-1, N), mean over N
+
+
+def _closeness(mu: torch.Tensor, summed: int) -> torch.Tensor:
+    """``1 - mean(exp(-sum of squared changes over axis summed))`` per window; 0 at t = 0."""
+    d2 = (mu[1:] - mu[:-1]).square().sum(summed)
     return torch.cat([mu.new_zeros(1), 1 - torch.exp(-d2).mean(-1)])
+
+
+def temporal_closeness_original(mu: torch.Tensor) -> torch.Tensor:
+    """The original code's reduction of Eq. (8)'s second term (PROTOCOL.md §7 recipe, not the
+    paper's): ``1 - mean_z exp(-sum_i (mu_iz(t) - mu_iz(t-1))^2)``, summed over the components
+    and averaged over the latent dimensions; 0 at t = 0. ``mu`` (K, N, Z) -> (K,).
+    """
+    return _closeness(mu, summed=-2)  # sum over N -> (K-1, Z), mean over Z
+
+
+TEMPORAL_REDUCTIONS = {"paper": temporal_closeness, "original": temporal_closeness_original}
 
 
 def entropy_cost(alpha: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
@@ -58,9 +74,13 @@ def entropy_cost(alpha: torch.Tensor, eps: float = 1e-12) -> torch.Tensor:
     return (alpha * torch.log(alpha.clamp_min(eps))).sum(-1)
 
 
-def separation_loss(mu: torch.Tensor, alpha: torch.Tensor) -> torch.Tensor:
-    """Eq. (8): ``L_sep`` = separation of means + temporal closeness + entropy cost, per window."""
-    return separation_of_means(mu) + temporal_closeness(mu) + entropy_cost(alpha)
+def separation_loss(mu: torch.Tensor, alpha: torch.Tensor, temporal: str = "paper"
+                    ) -> torch.Tensor:
+    """Eq. (8): ``L_sep`` = separation of means + temporal closeness + entropy cost, per window.
+
+    ``temporal``: "paper" (Eq. 8 as written) or "original" (the original code's reduction).
+    """
+    return separation_of_means(mu) + TEMPORAL_REDUCTIONS[temporal](mu) + entropy_cost(alpha)
 
 
 def total_loss(recon_vae: torch.Tensor, recon_bc: torch.Tensor, kl: torch.Tensor,

@@ -14,6 +14,7 @@ from typing import Any, NamedTuple
 import torch
 from torch import nn
 
+from moveint.errors import ConfigError
 from moveint.models import losses
 from moveint.models.blocks import head, mlp, reparameterize, std_from_logstd
 from moveint.models.config import JsonConfig
@@ -37,8 +38,16 @@ class MoVEIntConfig(JsonConfig):
     # decoder's last layer; off by default (it cannot emit negative values well), on for imports.
     head_activation: bool = False
     decoder_output_activation: bool = False
+    # Eq. (8)'s temporal term: "paper" (sum over latent dims, mean over components) or
+    # "original" (the original code: sum over components, mean over latent dims)
+    temporal_reduction: str = "paper"
     dataset: str = ""
     window: int = 5
+
+    def __post_init__(self) -> None:
+        if self.temporal_reduction not in losses.TEMPORAL_REDUCTIONS:
+            raise ConfigError(f"MoVEIntConfig.temporal_reduction = {self.temporal_reduction!r}: "
+                              f"must be one of {sorted(losses.TEMPORAL_REDUCTIONS)}")
 
     @classmethod
     def for_dataset(cls, info: Any, **overrides: Any) -> MoVEIntConfig:
@@ -145,7 +154,7 @@ class MoVEInt(nn.Module):
         recon_vae = losses.reconstruction(x_hat[:s], x_r)
         recon_bc = losses.reconstruction(x_hat[s:], x_r)
         kl = losses.kl_to_prior(mu_q, std_q, mu_p, std_p)
-        sep = losses.separation_loss(mdn.mu, mdn.alpha)
+        sep = losses.separation_loss(mdn.mu, mdn.alpha, cfg.temporal_reduction)
         total = losses.total_loss(recon_vae, recon_bc, kl, sep, cfg.beta)
         return LossTerms(total, recon_vae.mean(), recon_bc.mean(), kl.mean(), sep.mean())
 

@@ -303,6 +303,7 @@ def config_from_checkpoint(state: dict[str, torch.Tensor], args: dict[str, Any],
                               latent_dim=latent, num_components=n_comp,
                               activation=act,
                               head_activation=True, decoder_output_activation=True,
+                              temporal_reduction="original",  # how the original code trained it
                               dataset=info.name, window=info.window)
     if args.get("std_reg") is not None:
         kw["std_floor"] = float(args["std_reg"])

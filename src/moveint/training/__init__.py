@@ -1,5 +1,5 @@
 """Training loops and run directories."""
 
-from moveint.training.trainer import TrainConfig, train
+from moveint.training.trainer import RECIPES, TrainConfig, train
 
-__all__ = ["TrainConfig", "train"]
+__all__ = ["RECIPES", "TrainConfig", "train"]

@@ -37,6 +37,29 @@ from moveint.training import checkpoint as ck
 from moveint.training.methods import whole_number
 
 
+@dataclass(frozen=True)
+class Recipe:
+    """A named way of training MoVEInt: the model and training settings it fixes. It names the
+    training; the model settings of a run are in its config.json either way."""
+
+    model: dict[str, Any]  # MoVEIntConfig fields
+    val_fraction: float
+    deviation: str = ""  # how it departs from the published setup (config.json, tables)
+
+
+RECIPES = {
+    # PROTOCOL.md §5; the model is the epoch with the lowest error on a validation split
+    "paper": Recipe({}, 0.15),
+    # the original code's: all training trajectories, the last epoch, LeakyReLU after the output
+    # heads and the decoder output (PROTOCOL.md §7), Eq. (8)'s temporal term summed over components
+    "original": Recipe(
+        {"head_activation": True, "decoder_output_activation": True,
+         "temporal_reduction": "original"}, 0.0,
+        "the original code's recipe (all training trajectories, last epoch, its output "
+        "activations and temporal-term reduction)"),
+}
+
+
 @dataclass
 class TrainConfig(JsonConfig):
     """Optimisation settings (PROTOCOL.md §5 defaults) and model selection."""
@@ -47,7 +70,10 @@ class TrainConfig(JsonConfig):
     lr: float = 5e-4
     weight_decay: float = 0.01  # AdamW default
     seed: int = 0
-    val_fraction: float = 0.15  # per action, of the training trajectories
+    # per action, of the training trajectories; None: the recipe's (paper 0.15, original 0).
+    # Filled in at construction: a copy made with dataclasses.replace(cfg, recipe=R) keeps it,
+    # so pass val_fraction=None with a new recipe.
+    val_fraction: float | None = None
     val_seed: int = 0  # fixed: every run and method validates on the same trajectories
     patience: int | None = None  # early stop after this many epochs without improvement
     # refit: after selecting the epoch count on the validation split (run in <run>/select), train
@@ -66,6 +92,7 @@ class TrainConfig(JsonConfig):
     # datasets); None: random initialisation
     init_from: str | None = None
     gru_backend: str = "auto"  # FastGRU kernels: auto (numba, else numpy) or torch (nn.GRU ops)
+    recipe: str = "paper"  # RECIPES: "paper" (default) or "original" (the original code's)
 
     def __post_init__(self) -> None:
         def bad(name: str, want: str) -> ConfigError:
@@ -85,6 +112,20 @@ class TrainConfig(JsonConfig):
             raise bad("lr", "a finite number > 0 (PROTOCOL.md §5: 5e-4)")
         if not math.isfinite(self.weight_decay) or self.weight_decay < 0:
             raise bad("weight_decay", "a finite number >= 0")
+        if self.recipe not in RECIPES:
+            raise bad("recipe", f"one of {sorted(RECIPES)}")
+        recipe = RECIPES[self.recipe]
+        if self.val_fraction is None:
+            self.val_fraction = recipe.val_fraction
+        elif self.recipe == "original" and self.val_fraction != 0:
+            raise ConfigError(f"TrainConfig: recipe 'original' trains on all training trajectories "
+                              f"(val_fraction 0), not val_fraction {self.val_fraction}: drop "
+                              "val_fraction (--val-fraction; with dataclasses.replace, pass "
+                              "val_fraction=None), or use recipe 'paper' (--recipe paper)")
+        if self.recipe == "original" and (self.patience is not None or self.refit):
+            raise ConfigError("TrainConfig: recipe 'original' keeps the last epoch, as the original "
+                              "code did; patience / refit (--patience, --refit) select on a "
+                              "validation split: drop them, or use recipe 'paper' (--recipe paper)")
         if not 0 <= self.val_fraction < 1:
             raise bad("val_fraction", "in [0, 1): the share of each action's trajectories held out")
         if self.patience is not None and (not whole(self.patience) or self.patience < 1):
@@ -172,6 +213,24 @@ def inherited_architecture(source: Path, info: DatasetInfo) -> tuple[MoVEIntConf
     taken = {k: tuple(src[k]) if k == "hidden" else src[k] for k in ARCHITECTURE if k in src}
     changed = [k for k, v in taken.items() if v != getattr(default, k)]
     return dataclasses.replace(default, **taken), changed
+
+
+def _with_recipe(model: MoVEIntConfig, recipe: str, given: bool, inherited_from: str | None
+                 ) -> MoVEIntConfig:
+    """``model`` with the recipe's model settings. A model the caller gave must already have
+    them (it is not changed behind the caller's back); one whose architecture was taken from an
+    ``--init-from`` run must agree on the architecture (its loss settings are the new run's)."""
+    want = RECIPES[recipe].model
+    clash = {k: v for k, v in want.items() if getattr(model, k) != v}
+    refused = [k for k in clash if given or (inherited_from and k in ARCHITECTURE)]
+    if refused:
+        whose = "the model config given" if given else f"the --init-from run {inherited_from}"
+        raise ConfigError(f"recipe {recipe!r} needs other model settings than {whose}: "
+                          + "; ".join(f"{k} {getattr(model, k)!r} (recipe: {want[k]!r})"
+                                      for k in refused)
+                          + ". Use recipe 'paper' (--recipe paper), or a model (an --init-from "
+                          "run, e.g. an imported original checkpoint) with those settings")
+    return dataclasses.replace(model, **clash) if clash else model
 
 
 def epoch_seed(seed: int, epoch: int, stream: int) -> int:
@@ -287,17 +346,23 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
             f"`moveint train --dataset {ds.name} --out NEW --init-from {run}`")
     if saved is not None:
         # an explicit config must be the run's own: resuming never changes what is trained
+        # against the run's settings with the defaults it took for keys it predates
         if config is not None:
-            ck.check_settings(run, saved["train"], config.to_dict())
+            ck.check_settings(run, TrainConfig.from_dict(saved["train"]).to_dict(),
+                              config.to_dict())
         if model is not None:
-            ck.check_settings(run, saved["model"], model.to_dict(), "model settings")
+            ck.check_settings(run, MoVEIntConfig.from_dict(saved["model"]).to_dict(),
+                              model.to_dict(), "model settings")
         model = MoVEIntConfig.from_dict(saved["model"])
         config = TrainConfig.from_dict(saved["train"])
     config = config or TrainConfig()
     inherited: list[str] = []
+    given = model is not None
     if model is None and config.init_from is not None and saved is None:
         model, inherited = inherited_architecture(Path(config.init_from), ds.info)
-    model = model or MoVEIntConfig.for_dataset(ds.info)
+    if saved is None:
+        model = _with_recipe(model or MoVEIntConfig.for_dataset(ds.info), config.recipe, given,
+                             None if given else config.init_from)
     if (model.input_dim, model.target_dim) != (ds.info.input_dim, ds.info.target_dim):
         raise CheckpointError(f"model sizes {model.input_dim}->{model.target_dim} do not match "
                               f"dataset '{ds.name}' ({ds.info.input_dim}->{ds.info.target_dim})")
@@ -330,6 +395,8 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         ck.start_run(run, ck.run_config(
             "moveint", ds.info, model.to_dict(), train=config.to_dict(),
             observation_stats=ds.position_stats(),  # training split only (runtime checks)
+            **({"deviation": RECIPES[config.recipe].deviation}
+               if RECIPES[config.recipe].deviation else {}),
             **({"initialised_from": init_record} if init_record else {})))
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,

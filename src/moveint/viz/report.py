@@ -281,6 +281,8 @@ def _describe(cfg: dict, seed: bool = True) -> str:
     for k in ("epochs", "seed", "lr", "lr_schedule"):
         if k in train and (seed or k != "seed"):
             bits.append(f"{k} {html.escape(str(train[k]))}")
+    if train.get("recipe", "paper") != "paper":  # e.g. the original code's recipe
+        bits.append(f"recipe <b>{html.escape(str(train['recipe']))}</b>")
     if "refit" in cfg and seed:  # the refit's epoch count is chosen per seed
         bits.append(f"refit on all training trajectories for {cfg['refit'].get('epochs')} epochs "
                     "(chosen on the validation split)")
