@@ -484,6 +484,12 @@ def test_original_recipe_is_the_original_codes_setup(tmp_path, capsys):
     assert "moveint, the original code's recipe, test split" in capsys.readouterr().out
     assert (root / "synthetic" / "moveint-original-seed0" / ck.CONFIG).is_file()
     assert not (root / "synthetic" / "moveint-seed0").exists()
+    # --resume of a directory without a run (killed before its config) starts with the flags
+    assert main(["train", "--dataset", "synthetic", "--resume", str(tmp_path / "k"), "--recipe",
+                 "original", "--epochs", "1", "--no-eval"]) == 0
+    k = json.loads((tmp_path / "k" / ck.CONFIG).read_text())
+    assert k["train"]["recipe"] == "original" and k["train"]["epochs"] == 1
+    capsys.readouterr()
     assert main(["train", "--dataset", "synthetic", "--out", str(tmp_path / "y"), "--recipe",
                  "original", "--val-fraction", "0.1"]) == 2
     assert "recipe 'original' trains on all training trajectories" in capsys.readouterr().err

@@ -392,3 +392,26 @@ def test_report_shows_a_runs_deviation_from_the_published_setup(syn_run, tmp_pat
     (run / "config.json").write_text(json.dumps(cfg))
     text = viz.write_report([run], tmp_path / "r.html", dpi=DPI, figures=False).read_text()
     assert "deviates from the published setup: human side trained from scratch" in text
+
+
+def test_report_does_not_pool_a_pre_recipe_run_with_an_original_recipe_run(tmp_path):
+    """An all-data run with the original activations written before recipes existed (no recipe
+    or temporal_reduction keys) trained with the paper's temporal term: not a seed of a
+    --recipe original run, although the keys both configs hold agree."""
+    from moveint.models import MoVEIntConfig
+    from moveint.viz.report import analyse_run, group_runs
+
+    kw = dict(progress=False, tensorboard=False)
+    new = train("synthetic", tmp_path / "new", config=TrainConfig(epochs=1, recipe="original"), **kw)
+    from moveint.datasets import load
+
+    model = MoVEIntConfig.for_dataset(load("synthetic", "train").info, head_activation=True,
+                                      decoder_output_activation=True)
+    old = train("synthetic", tmp_path / "old", model=model,
+                config=TrainConfig(epochs=1, seed=1, val_fraction=0.0), **kw)
+    cfg = json.loads((old / "config.json").read_text())
+    del cfg["train"]["recipe"], cfg["model"]["temporal_reduction"]
+    (old / "config.json").write_text(json.dumps(cfg))
+    groups, notes = group_runs([analyse_run(r, figures=False) for r in (new, old)])
+    assert len(groups) == 2
+    assert any("temporal_reduction paper vs original" in n for n in notes), notes

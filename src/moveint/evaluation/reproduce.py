@@ -17,7 +17,7 @@ from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
 from moveint.training.methods import check_plan, get_method
 from moveint.training.parallel import run_calls
-from moveint.training.trainer import TrainConfig
+from moveint.training.trainer import with_defaults
 
 
 @dataclass
@@ -67,8 +67,8 @@ def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any], method
     asked = {"seed": seed, "epochs": epochs, **kw}
     ignored = set(get_method(method).ignores)
     saved = ck.load_json(run / ck.CONFIG).get("train", {})
-    if method == "moveint" and saved:  # with the defaults it took for keys it predates (recipe)
-        saved = TrainConfig.from_dict(saved).to_dict()
+    if method == "moveint":  # with the defaults it took for keys it predates (recipe)
+        saved = with_defaults("train", saved, run)
     ck.check_settings(run, saved, {k: v for k, v in asked.items() if k not in ignored})
 
 

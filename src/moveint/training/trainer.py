@@ -142,6 +142,19 @@ class TrainConfig(JsonConfig):
             raise bad("num_threads", "a whole number >= 1")
 
 
+def with_defaults(section: str, settings: dict[str, Any], run: str | os.PathLike) -> dict[str, Any]:
+    """A MoVEInt run's stored ``"train"`` or ``"model"`` settings with the defaults it took for
+    keys it predates (e.g. ``recipe``): runs of different versions compare by what they did."""
+    if not settings:  # e.g. an imported checkpoint has no training settings
+        return settings
+    cls = TrainConfig if section == "train" else MoVEIntConfig
+    try:
+        return cls.from_dict(settings).to_dict()
+    except ConfigError as e:
+        raise CheckpointError(f"{run}: the {section} settings in its config.json are not valid "
+                              f"for this version ({e}); train a new run instead") from e
+
+
 def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
     """Learning rate of ``epoch`` of ``total`` (a pure function: resuming needs no scheduler state)."""
     if config.lr_schedule == "constant":
@@ -348,11 +361,10 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         # an explicit config must be the run's own: resuming never changes what is trained
         # against the run's settings with the defaults it took for keys it predates
         if config is not None:
-            ck.check_settings(run, TrainConfig.from_dict(saved["train"]).to_dict(),
-                              config.to_dict())
+            ck.check_settings(run, with_defaults("train", saved["train"], run), config.to_dict())
         if model is not None:
-            ck.check_settings(run, MoVEIntConfig.from_dict(saved["model"]).to_dict(),
-                              model.to_dict(), "model settings")
+            ck.check_settings(run, with_defaults("model", saved["model"], run), model.to_dict(),
+                              "model settings")
         model = MoVEIntConfig.from_dict(saved["model"])
         config = TrainConfig.from_dict(saved["train"])
     config = config or TrainConfig()

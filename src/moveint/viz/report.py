@@ -21,13 +21,14 @@ from PIL import Image
 
 import moveint
 from moveint.datasets import InteractionDataset, registry
-from moveint.errors import MoveintError
+from moveint.errors import CheckpointError, MoveintError
 from moveint.evaluation.columns import num, pm
 from moveint.evaluation.evaluate import EvalResult, check_fits, result_for
 from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, summarise
 from moveint.training import checkpoint as ck
 from moveint.training.methods import get_method, load_predictor
+from moveint.training.trainer import with_defaults
 from moveint.viz.data import from_prediction, load_split
 from moveint.viz.figures import figure_for, plot_training_curves
 
@@ -206,11 +207,20 @@ def _differing(a: dict, b: dict, skip: frozenset[str] | set[str] = frozenset()) 
     return ", ".join(f"{k} {a[k]} vs {b[k]}" for k in keys)
 
 
+def _settings(rep: RunReport) -> tuple[dict, dict]:
+    """(model, train) settings as compared; a MoVEInt run's with its defaults filled in."""
+    model, train = rep.config.get("model") or {}, rep.config.get("train") or {}
+    if rep.result.method == "moveint":
+        return with_defaults("model", model, rep.run), with_defaults("train", train, rep.run)
+    return model, train
+
+
 def _not_poolable(rep: RunReport, ref: RunReport) -> str:
     """Why ``rep`` is not another seed of ``ref``'s setting, or "" if it is.
 
-    Settings are compared as a run is re-used (``checkpoint.check_settings``): a key counts only
-    where both configs store it, and how a run was computed (``EXECUTION_ONLY``) does not count.
+    Settings are compared as a run is re-used (``checkpoint.check_settings``): a MoVEInt run's
+    settings with the defaults it took for keys it predates, then the keys both configs store;
+    how a run was computed (``EXECUTION_ONLY``) does not count.
     """
     a, b = rep.config, ref.config
     if (rep.result.dataset, rep.result.method) != (ref.result.dataset, ref.result.method):
@@ -218,12 +228,15 @@ def _not_poolable(rep: RunReport, ref: RunReport) -> str:
     sha_a, sha_b = (a.get("data") or {}).get("sha256"), (b.get("data") or {}).get("sha256")
     if sha_a and sha_b and sha_a != sha_b:
         return "another data file (sha256)"
-    model = _differing(a.get("model") or {}, b.get("model") or {})
+    try:
+        (ma, ta), (mb, tb) = _settings(rep), _settings(ref)
+    except CheckpointError as e:
+        return str(e)
+    model = _differing(ma, mb)
     if model:
         return f"other model settings (this run's vs that one's): {model}"
     ignored = set(get_method(rep.result.method).ignores)  # e.g. HMM-GMR: epochs do not apply
-    train = _differing(a.get("train") or {}, b.get("train") or {},
-                       ck.EXECUTION_ONLY | {"seed"} | ignored)
+    train = _differing(ta, tb, ck.EXECUTION_ONLY | {"seed"} | ignored)
     if train:
         return f"other training settings (this run's vs that one's): {train}"
     if _seed(rep) is None or _seed(ref) is None:
