@@ -415,6 +415,9 @@ def test_a_stray_state_in_a_new_run_directory_neither_resumes_nor_skips_init_fro
 
 
 def test_recipe_settings_are_checked():
+    from moveint import cli, training
+
+    assert set(cli.RECIPES) == set(training.RECIPES)  # the CLI's copy (no torch for --help)
     assert TrainConfig().val_fraction == 0.15 and TrainConfig().recipe == "paper"
     assert TrainConfig(recipe="original").val_fraction == 0.0
     assert TrainConfig(recipe="original", val_fraction=0).val_fraction == 0  # its own value

@@ -100,6 +100,7 @@ def _data_from_csv(args: argparse.Namespace) -> None:
     print(f"next: moveint train --dataset {path} --out runs/{Path(path).stem}-s0")
 
 
+RECIPES = ("paper", "original")  # moveint.training.RECIPES, without importing torch for --help
 RECIPE_HELP = ("paper (default): PROTOCOL.md §5, the model selected on a validation split; "
                "original: the original code's recipe (all training trajectories, last epoch, its "
                "output activations and temporal-term reduction), to compare like with like with "
@@ -130,13 +131,14 @@ def _train_config(args: argparse.Namespace):  # noqa: ANN202
 
 def _check_resume_flags(args: argparse.Namespace) -> None:
     """--resume continues a run as it was configured; a flag asking otherwise is an error."""
-    from moveint.training import TrainConfig
     from moveint.training import checkpoint as ck
+    from moveint.training.trainer import with_defaults
 
     # the run's settings with the defaults it took for keys it predates
-    saved = TrainConfig.from_dict(ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {}))
-    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {getattr(saved, k)})"
-             for k in ck.differing_keys(saved.to_dict(), _train_flags(args))]
+    saved = with_defaults("train", ck.load_json(Path(args.resume) / ck.CONFIG).get("train", {}),
+                          args.resume)
+    clash = [f"--{k.replace('_', '-')} {getattr(args, k)} (the run has {saved[k]})"
+             for k in ck.differing_keys(saved, _train_flags(args))]
     if clash:
         raise ConfigError(f"{args.resume}: --resume continues the run with its own settings; "
                           f"{', '.join(clash)} would change it. Drop the flag(s), or train a new "
@@ -337,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="share of each action's training trajectories held out for model "
                          "selection (default 0.15; 0 with --recipe original); 0 trains on all of "
                          "them and keeps the last epoch, as the original code did")
-    tr.add_argument("--recipe", choices=["paper", "original"], default=None, help=RECIPE_HELP)
+    tr.add_argument("--recipe", choices=RECIPES, default=None, help=RECIPE_HELP)
     tr.add_argument("--init-from", metavar="RUN_DIR", default=None,
                     help="start from another run's weights where names and shapes match (e.g. a "
                          "nuisi-hhi run for nuisi-pepper: the human MDN and inner robot layers)")
@@ -364,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--device", default="cpu")
     rp.add_argument("--refit", action="store_true",
                     help="refit each seed on all training trajectories (see `train --refit`)")
-    rp.add_argument("--recipe", choices=["paper", "original"], default="paper", help=RECIPE_HELP)
+    rp.add_argument("--recipe", choices=RECIPES, default="paper", help=RECIPE_HELP)
     rp.set_defaults(func=_reproduce)
 
     from moveint.evaluation.paper import DEFAULT_METHODS

@@ -17,7 +17,6 @@ from moveint.evaluation.paper import ORIGINAL_FROM_SCRATCH, paper_value
 from moveint.training import checkpoint as ck
 from moveint.training.methods import check_plan, get_method
 from moveint.training.parallel import run_calls
-from moveint.training.trainer import with_defaults
 
 
 @dataclass
@@ -65,10 +64,9 @@ def check_reusable(run: Path, seed: int, epochs: int, kw: dict[str, Any], method
     it records, except what ``method`` ignores): checked before any worker starts; the method's
     fit checks every setting."""
     asked = {"seed": seed, "epochs": epochs, **kw}
-    ignored = set(get_method(method).ignores)
-    saved = ck.load_json(run / ck.CONFIG).get("train", {})
-    if method == "moveint":  # with the defaults it took for keys it predates (recipe)
-        saved = with_defaults("train", saved, run)
+    m = get_method(method)
+    ignored = set(m.ignores)
+    saved = m.stored_settings("train", ck.load_json(run / ck.CONFIG).get("train", {}), run)
     ck.check_settings(run, saved, {k: v for k, v in asked.items() if k not in ignored})
 
 

@@ -59,9 +59,9 @@ ALLOWED_GLOBALS: list[Any] = [argparse.Namespace, np.dtype, _np_scalar,
                                   (pathlib.PurePosixPath, "PurePosixPath"),
                                   (pathlib.PureWindowsPath, "WindowsPath"),
                                   (pathlib.PureWindowsPath, "PureWindowsPath")))]
-ALLOWED_NAMES = {"argparse.Namespace", "numpy.dtype", "numpy._core.multiarray.scalar",
-                 "numpy.core.multiarray.scalar", "pathlib.PosixPath", "pathlib.PurePosixPath",
-                 "pathlib.WindowsPath", "pathlib.PureWindowsPath"}
+# the names the refusal lists: the classes a checkpoint may name (dtype classes aside)
+ALLOWED_NAMES = ({"argparse.Namespace", "numpy.dtype", "numpy._core.multiarray.scalar"}
+                 | {g[1] for g in ALLOWED_GLOBALS if isinstance(g, tuple)})
 
 
 # No unsafe load is suggested: loading such a file with weights_only=False would run any code it

@@ -38,16 +38,18 @@ BEST = "model.safetensors"
 LAST = "last.safetensors"
 STATE = "state.pt"
 HISTORY = "history.jsonl"
+SELECTION = "selection.jsonl"  # HMM-GMR's grid of validation errors
+LIMITS = "limits.json"  # the runtime's joint limits (runtime.conventions.LIMITS_FILE)
 # Everything the library writes into a run directory, for any method (MILD / HMM-GMR hmm.npz,
 # HMM-GMR selection.jsonl, the ONNX export and the runtime's limits.json, evaluations, the refit
 # and Bütepage-HHI sub-runs)
-RUN_ARTEFACTS = (CONFIG, BEST, LAST, STATE, HISTORY, "hmm.npz", "selection.jsonl", "model.onnx",
-                 "limits.json", ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
+RUN_ARTEFACTS = (CONFIG, BEST, LAST, STATE, HISTORY, "hmm.npz", SELECTION, "model.onnx", LIMITS,
+                 ".lock", "tb", "select", "hhi", "eval_*.json", "eval_*.csv")
 
 
 # Left in a directory without a config.json, these would be read as a new run's: its history,
 # resume state and HMM-GMR grid, and joint limits that would clamp its commands
-STALE_WITHOUT_CONFIG = (HISTORY, STATE, "selection.jsonl", "limits.json")
+STALE_WITHOUT_CONFIG = (HISTORY, STATE, SELECTION, LIMITS)
 
 
 def start_run(run: Path, config: dict[str, Any]) -> None:

@@ -36,7 +36,7 @@ from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
 
 HMM_FILE = "hmm.npz"
-SELECTION = "selection.jsonl"
+SELECTION = ck.SELECTION
 STATES_GRID = (1, 2, 4, 8, 16)
 SHRINKAGE_GRID = (1.0, 10.0, 100.0)
 

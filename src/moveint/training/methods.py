@@ -71,6 +71,10 @@ class Method:
     # fit() arguments that do not change what it learns (HMM-GMR's EM runs to convergence:
     # epochs), so a finished run is re-used whatever they are
     ignores: tuple[str, ...] = ()
+    # stored_settings(section, config.json[section], run): the settings as runs are compared
+    # (MoVEInt fills in the defaults a run took for keys it predates); default: as stored
+    stored_settings: Callable[[str, dict[str, Any], Path], dict[str, Any]] = (
+        lambda section, settings, run: settings)
 
 
 _METHODS: dict[str, Method] = {}

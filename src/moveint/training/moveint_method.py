@@ -13,7 +13,7 @@ from moveint.datasets import DatasetInfo, Trajectory
 from moveint.models.moveint import MoVEInt, MoVEIntConfig
 from moveint.training import checkpoint as ck
 from moveint.training.methods import Method, register
-from moveint.training.trainer import TrainConfig, train
+from moveint.training.trainer import TrainConfig, train, with_defaults
 
 
 def load_model(run_dir: str | os.PathLike, weights: str = ck.BEST) -> tuple[MoVEInt, dict]:
@@ -46,4 +46,4 @@ def _load(run_dir: Path) -> MoVEIntPredictor:
 
 
 register(Method("moveint", "MoVEInt (Prasad et al. 2024): recurrent MDN prior + robot VAE",
-                _fit, _load))
+                _fit, _load, stored_settings=with_defaults))

@@ -15,7 +15,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch
@@ -142,17 +142,27 @@ class TrainConfig(JsonConfig):
             raise bad("num_threads", "a whole number >= 1")
 
 
-def with_defaults(section: str, settings: dict[str, Any], run: str | os.PathLike) -> dict[str, Any]:
-    """A MoVEInt run's stored ``"train"`` or ``"model"`` settings with the defaults it took for
-    keys it predates (e.g. ``recipe``): runs of different versions compare by what they did."""
-    if not settings:  # e.g. an imported checkpoint has no training settings
-        return settings
-    cls = TrainConfig if section == "train" else MoVEIntConfig
+_C = TypeVar("_C", TrainConfig, MoVEIntConfig)
+SECTIONS: dict[type, str] = {TrainConfig: "train", MoVEIntConfig: "model"}  # config.json keys
+
+
+def stored_config(cls: type[_C], settings: dict[str, Any], run: str | os.PathLike) -> _C:
+    """A MoVEInt run's stored ``"train"`` or ``"model"`` settings as their config, with the
+    defaults it took for keys it predates (e.g. ``recipe``); an invalid one names the run."""
+    section = SECTIONS[cls]
     try:
-        return cls.from_dict(settings).to_dict()
+        return cls.from_dict(settings)
     except ConfigError as e:
         raise CheckpointError(f"{run}: the {section} settings in its config.json are not valid "
                               f"for this version ({e}); train a new run instead") from e
+
+
+def with_defaults(section: str, settings: dict[str, Any], run: str | os.PathLike) -> dict[str, Any]:
+    """``stored_config`` as a dict: runs of different versions compare by what they did."""
+    if not settings:  # e.g. an imported checkpoint has no training settings
+        return settings
+    cls = TrainConfig if section == "train" else MoVEIntConfig
+    return stored_config(cls, settings, run).to_dict()
 
 
 def learning_rate(config: TrainConfig, epoch: int, total: int) -> float:
@@ -360,13 +370,13 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
     if saved is not None:
         # an explicit config must be the run's own: resuming never changes what is trained
         # against the run's settings with the defaults it took for keys it predates
+        own_model = stored_config(MoVEIntConfig, saved["model"], run)
+        own_train = stored_config(TrainConfig, saved["train"], run)
         if config is not None:
-            ck.check_settings(run, with_defaults("train", saved["train"], run), config.to_dict())
+            ck.check_settings(run, own_train.to_dict(), config.to_dict())
         if model is not None:
-            ck.check_settings(run, with_defaults("model", saved["model"], run), model.to_dict(),
-                              "model settings")
-        model = MoVEIntConfig.from_dict(saved["model"])
-        config = TrainConfig.from_dict(saved["train"])
+            ck.check_settings(run, own_model.to_dict(), model.to_dict(), "model settings")
+        model, config = own_model, own_train
     config = config or TrainConfig()
     inherited: list[str] = []
     given = model is not None
@@ -374,7 +384,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         model, inherited = inherited_architecture(Path(config.init_from), ds.info)
     if saved is None:
         model = _with_recipe(model or MoVEIntConfig.for_dataset(ds.info), config.recipe, given,
-                             None if given else config.init_from)
+                             config.init_from)
     if (model.input_dim, model.target_dim) != (ds.info.input_dim, ds.info.target_dim):
         raise CheckpointError(f"model sizes {model.input_dim}->{model.target_dim} do not match "
                               f"dataset '{ds.name}' ({ds.info.input_dim}->{ds.info.target_dim})")
@@ -407,8 +417,7 @@ def train(dataset: str | InteractionDataset, out_dir: str | os.PathLike, *,
         ck.start_run(run, ck.run_config(
             "moveint", ds.info, model.to_dict(), train=config.to_dict(),
             observation_stats=ds.position_stats(),  # training split only (runtime checks)
-            **({"deviation": RECIPES[config.recipe].deviation}
-               if RECIPES[config.recipe].deviation else {}),
+            **({"deviation": dev} if (dev := RECIPES[config.recipe].deviation) else {}),
             **({"initialised_from": init_record} if init_record else {})))
     if config.refit:
         select = train(ds, run / "select", model=model, resume=True, progress=progress,

@@ -469,10 +469,10 @@ def plot_training_curves(run_dir: str | os.PathLike, figsize: tuple[float, float
     shows the selection run's curves, dashed, and the epoch it selected.
     """
     run = Path(run_dir)
-    if not (run / ck.HISTORY).is_file() and (run / "selection.jsonl").is_file():
-        raise CheckpointError(f"HMM-GMR is fitted by EM, without epochs: no training curves "
-                              f"(its grid of validation errors is in {run / 'selection.jsonl'})")
     if not (run / ck.HISTORY).is_file():
+        if (run / ck.SELECTION).is_file():
+            raise CheckpointError(f"HMM-GMR is fitted by EM, without epochs: no training curves "
+                                  f"(its grid of validation errors is in {run / ck.SELECTION})")
         raise CheckpointError(f"{run / ck.HISTORY}: not found; is {run} a run directory with at "
                               "least one finished epoch?")
     rows = read_history(run / ck.HISTORY)

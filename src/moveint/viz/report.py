@@ -28,7 +28,6 @@ from moveint.evaluation.paper import paper_value
 from moveint.evaluation.reproduce import SeedSummary, summarise
 from moveint.training import checkpoint as ck
 from moveint.training.methods import get_method, load_predictor
-from moveint.training.trainer import with_defaults
 from moveint.viz.data import from_prediction, load_split
 from moveint.viz.figures import figure_for, plot_training_curves
 
@@ -209,10 +208,9 @@ def _differing(a: dict, b: dict, skip: frozenset[str] | set[str] = frozenset()) 
 
 def _settings(rep: RunReport) -> tuple[dict, dict]:
     """(model, train) settings as compared; a MoVEInt run's with its defaults filled in."""
-    model, train = rep.config.get("model") or {}, rep.config.get("train") or {}
-    if rep.result.method == "moveint":
-        return with_defaults("model", model, rep.run), with_defaults("train", train, rep.run)
-    return model, train
+    m = get_method(rep.result.method)
+    return (m.stored_settings("model", rep.config.get("model") or {}, rep.run),
+            m.stored_settings("train", rep.config.get("train") or {}, rep.run))
 
 
 def _not_poolable(rep: RunReport, ref: RunReport) -> str:
